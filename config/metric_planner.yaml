@@ -1,0 +1,28 @@
+# Parameters of the metric_planner node (ros2 run metric_planner_ros metric_planner_node
+#   --ros-args --params-file config/metric_planner.yaml).
+# Every parameter can be changed at runtime (ros2 param set /metric_planner NAME VALUE);
+# invalid values are rejected with a reason and leave the node as it was.
+metric_planner:
+  ros__parameters:
+    # Frame of every input and output. Messages in another frame are rejected (no tf here).
+    global_frame: map
+    # Map rectangle [xmin, xmax, ymin, ymax] (m). Start and goal must lie inside it.
+    bounds: [-1.5, 1.5, -1.5, 1.5]
+    # Lattice nodes per side of the planning graph (11..401).
+    grid_size: 101
+    # Graph connectivity, 8 or 16.
+    neighbourhood: 16
+    # Continuous refinement of the lattice geodesic.
+    refine: true
+    # Geometric guard: a returned path never touches an (inflated) obstacle.
+    guard: true
+    # Obstacles are inflated by this radius (m) for planning and checking (0..5).
+    robot_radius: 0.0
+    # Model checkpoint; empty = the weights shipped in metric_planner_ros/weights/.
+    checkpoint: ""
+    # One metric_field ellipse every field_stride lattice nodes (1..100).
+    field_stride: 5
+    # Scene YAML loaded at start-up (obstacles, start, goal); empty = the paper's training scene.
+    # Relative paths are tried against the working directory, then the package share directory
+    # (e.g. "config/scenes/train.yaml").
+    default_scene: ""

@@ -1,0 +1,445 @@
+"""Geodesic planner that reads the metric field: grid Dijkstra, continuous refinement, exact verification.
+
+Pipeline for one request (each stage timed):
+  field   H(s) from the network on the half-spacing lattice of the grid (cached per scene);
+  graph   edge costs by Simpson's rule on that lattice, geometric guard, CSR graph (cached per scene);
+  search  scipy.sparse.csgraph Dijkstra from the start's node (compiled code);
+  refine  L-BFGS on the discretised path cost under log-Euclidean-interpolated G, endpoints fixed;
+  verify  exact clearance of the polyline against the (inflated) discs, exact-model cost in float64.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from .checkpoint import SHIPPED, load_checkpoint
+from .cost import path_cost, polyline_cost
+from .geometry import inflate, polyline_clearance, polyline_length, resample_polyline, segment_point_distance, segments_clearance
+from .lie import expsym
+from .model import MetricNet, ModelConfig
+from .scene import Scene, inside_bounds, occupied_by
+
+REASONS = ("START_OUTSIDE_MAP", "GOAL_OUTSIDE_MAP", "START_OCCUPIED", "GOAL_OCCUPIED", "NO_VALID_PATH",
+           "PATH_IN_COLLISION", "INVALID_INPUT")
+
+OFFSETS_8 = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
+OFFSETS_16 = OFFSETS_8 + [(1, 2), (2, 1), (-1, 2), (-2, 1), (1, -2), (2, -1), (-1, -2), (-2, -1)]
+
+
+@dataclass
+class PlanResult:
+    """Outcome of one plan request. On failure ``path`` is empty and ``reason`` names the cause."""
+
+    success: bool
+    collision_free: bool
+    reason: str
+    message: str
+    path: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    cost: float = math.inf          # metric cost of the returned path (exact model, float64)
+    cost_grid: float = math.inf     # metric cost of the grid path before refinement
+    length: float = math.inf        # Euclidean length
+    clearance: float = -math.inf    # exact min distance to the (inflated) disc rims
+    refined: bool = False
+    timings: dict[str, float] = field(default_factory=dict)  # milliseconds per stage
+
+    def to_dict(self, with_path: bool = True) -> dict[str, Any]:
+        def num(v):
+            v = float(v)
+            return v if math.isfinite(v) else None
+        d = {"success": self.success, "collision_free": self.collision_free, "reason": self.reason,
+             "message": self.message, "start": self.start.tolist(), "goal": self.goal.tolist(),
+             "cost": num(self.cost), "cost_grid": num(self.cost_grid), "length": num(self.length),
+             "clearance": num(self.clearance), "refined": self.refined,
+             "time_ms": self.timings.get("total", 0.0), "timings": dict(self.timings)}
+        if with_path:
+            d["path"] = self.path.tolist()
+        return d
+
+
+class _Lattice:
+    """Grid nodes, the half-spacing lattice that holds every edge midpoint, and the edge tables."""
+
+    def __init__(self, bounds, n: int, offsets):
+        xmin, xmax, ymin, ymax = bounds
+        self.bounds, self.n = bounds, n
+        self.hx, self.hy = (xmax - xmin) / (n - 1), (ymax - ymin) / (n - 1)
+        self.m = 2 * n - 1                                       # half lattice side
+        self.hxs = np.linspace(xmin, xmax, self.m)
+        self.hys = np.linspace(ymin, ymax, self.m)
+        hx, hy = np.meshgrid(self.hxs, self.hys, indexing="xy")
+        self.half_points = np.stack([hx.ravel(), hy.ravel()], -1)   # row-major in (y, x)
+        ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")  # i: row (y), j: col (x)
+        ii, jj = ii.ravel(), jj.ravel()
+        self.nodes = np.stack([xmin + jj * self.hx, ymin + ii * self.hy], -1)
+        off = np.array(offsets)                                  # (D,2) as (dj, di)
+        ti, tj = ii[:, None] + off[None, :, 1], jj[:, None] + off[None, :, 0]
+        valid = (ti >= 0) & (ti < n) & (tj >= 0) & (tj < n)
+        self.src = np.repeat(np.arange(n * n), len(off)).reshape(n * n, -1)[valid]
+        self.dst = (ti * n + tj)[valid]
+        half = lambda i, j: i * self.m + j
+        self.h_src = half(2 * ii, 2 * jj)[:, None].repeat(len(off), 1)[valid]
+        self.h_dst = half(2 * ti, 2 * tj)[valid]
+        self.h_mid = half(2 * ii[:, None] + off[None, :, 1], 2 * jj[:, None] + off[None, :, 0])[valid]
+        self.delta = np.stack([off[:, 0] * self.hx, off[:, 1] * self.hy], -1)[None].repeat(n * n, 0)[valid]
+        self.indptr = np.concatenate([[0], np.cumsum(valid.sum(1))])
+        self.max_edge = float(np.max(np.hypot(self.delta[:, 0], self.delta[:, 1])))
+
+    def node_of(self, p) -> int:
+        xmin, _, ymin, _ = self.bounds
+        j = int(np.clip(round((p[0] - xmin) / self.hx), 0, self.n - 1))
+        i = int(np.clip(round((p[1] - ymin) / self.hy), 0, self.n - 1))
+        return i * self.n + j
+
+    def nodes_near(self, p, radius: float) -> np.ndarray:
+        xmin, _, ymin, _ = self.bounds
+        j0 = max(0, int(math.floor((p[0] - radius - xmin) / self.hx)))
+        j1 = min(self.n - 1, int(math.ceil((p[0] + radius - xmin) / self.hx)))
+        i0 = max(0, int(math.floor((p[1] - radius - ymin) / self.hy)))
+        i1 = min(self.n - 1, int(math.ceil((p[1] + radius - ymin) / self.hy)))
+        if j0 > j1 or i0 > i1:
+            return np.zeros(0, dtype=int)
+        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+        return (ii * self.n + jj).ravel()
+
+    def interpolate(self, field: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """Bilinear interpolation of a half-lattice field (m*m, C) at points q (P,2); differentiable in q."""
+        xmin, xmax, ymin, ymax = self.bounds
+        fx = ((q[:, 0] - xmin) / (xmax - xmin) * (self.m - 1)).clamp(0, self.m - 1 - 1e-9)
+        fy = ((q[:, 1] - ymin) / (ymax - ymin) * (self.m - 1)).clamp(0, self.m - 1 - 1e-9)
+        j0, i0 = fx.floor().long(), fy.floor().long()
+        tx, ty = (fx - j0)[:, None], (fy - i0)[:, None]
+        f = lambda i, j: field[i * self.m + j]
+        return ((1 - ty) * ((1 - tx) * f(i0, j0) + tx * f(i0, j0 + 1))
+                + ty * ((1 - tx) * f(i0 + 1, j0) + tx * f(i0 + 1, j0 + 1)))
+
+
+class _Prepared:
+    """Per-scene cache: H on the half lattice, guarded edge costs and the CSR graph."""
+
+    def __init__(self, h_half: torch.Tensor, graph: csr_matrix, t_field: float, t_graph: float):
+        self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
+
+
+class MetricPlanner:
+    """Plans geodesics of the learned metric G(s) = exp(H(s)) on a grid, then refines and verifies them."""
+
+    OPTIONS = ("grid_size", "neighbourhood", "guard", "guard_margin", "robot_radius", "refine", "refine_iters",
+               "cost_step", "cache_size")
+
+    def __init__(self, model: MetricNet, meta: dict | None = None, **options):
+        self.model = model.double().eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.meta = dict(meta or {})
+        self.grid_size, self.neighbourhood, self.guard, self.guard_margin = 101, 16, True, 0.002
+        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 30, 0.01, 8
+        self._lattices: dict[tuple, _Lattice] = {}
+        self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
+        self.configure(**options)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def load(cls, path: str | Path | None = None, **options) -> "MetricPlanner":
+        """Load a checkpoint (None = the shipped weights; an untrained seed-0 model if none ship)."""
+        if path is None and not SHIPPED.is_file():
+            torch.manual_seed(0)
+            return cls(MetricNet(ModelConfig()), meta={"untrained": True, "source": "seed 0, no shipped weights"},
+                       **options)
+        model, meta = load_checkpoint(SHIPPED if path is None else path)
+        meta = dict(meta, source=str(SHIPPED if path is None else path))
+        return cls(model, meta=meta, **options)
+
+    def configure(self, **options) -> None:
+        """Change options; a bad value raises ValueError naming it and changes nothing."""
+        unknown = set(options) - set(self.OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown planner option(s): {sorted(unknown)}")
+        checks = {
+            "grid_size": lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 11 <= v <= 1001,
+            "neighbourhood": lambda v: v in (8, 16) and not isinstance(v, bool),
+            "guard": lambda v: isinstance(v, bool),
+            "refine": lambda v: isinstance(v, bool),
+            "guard_margin": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 1,
+            "robot_radius": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 10,
+            "refine_iters": lambda v: isinstance(v, int) and 0 <= v <= 1000,
+            "cost_step": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 1e-4 <= v <= 1,
+            "cache_size": lambda v: isinstance(v, int) and 1 <= v <= 1024,
+        }
+        limits = {"grid_size": "an int in [11, 1001]", "neighbourhood": "8 or 16", "guard": "a bool",
+                  "refine": "a bool", "guard_margin": "a number in [0, 1)", "robot_radius": "a number in [0, 10)",
+                  "refine_iters": "an int in [0, 1000]", "cost_step": "a number in [1e-4, 1]",
+                  "cache_size": "an int in [1, 1024]"}
+        for k, v in options.items():
+            if not checks[k](v):
+                raise ValueError(f"planner option {k}={v!r} rejected: must be {limits[k]}")
+        for k, v in options.items():
+            setattr(self, k, int(v) if k in ("grid_size", "neighbourhood") else v)
+        if options:
+            self._cache.clear()
+
+    # ------------------------------------------------------------------ metric
+    def _tensors(self, scene: Scene, goal=None):
+        obs = torch.tensor(np.array(scene.obstacles), dtype=torch.float64)
+        g = torch.tensor(np.array(scene.goal if goal is None else goal), dtype=torch.float64)
+        return obs, g
+
+    def metric_fn(self, scene: Scene, goal=None):
+        """points (P,2) tensor -> G (P,2,2) float64 for this scene (exact network evaluation)."""
+        obs, g = self._tensors(scene, goal)
+        params = self.model.slot_params(obs, g)
+        return lambda pts: self.model.metric(obs, g, pts, params)
+
+    def metric_field(self, scene: Scene, xs, ys) -> np.ndarray:
+        """G at the lattice xs × ys: array (len(ys), len(xs), 2, 2), float64."""
+        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+        gx, gy = np.meshgrid(xs, ys, indexing="xy")
+        pts = torch.as_tensor(np.stack([gx.ravel(), gy.ravel()], -1))
+        with torch.no_grad():
+            g = self.metric_fn(scene)(pts)
+        return g.numpy().reshape(len(ys), len(xs), 2, 2)
+
+    def path_cost(self, scene: Scene, path: np.ndarray, goal=None) -> float:
+        """Eq. (path_cost) of a polyline under this scene's metric, float64, sub-steps ≤ cost_step."""
+        if len(path) < 2:
+            return 0.0
+        with torch.no_grad():
+            return float(path_cost(self.metric_fn(scene, goal), torch.as_tensor(np.asarray(path, float)),
+                                   step=self.cost_step))
+
+    # ------------------------------------------------------------------ preparation (cached)
+    def _lattice(self, bounds) -> _Lattice:
+        key = (tuple(bounds), self.grid_size, self.neighbourhood)
+        if key not in self._lattices:
+            if len(self._lattices) >= 4:
+                self._lattices.pop(next(iter(self._lattices)))
+            offsets = OFFSETS_16 if self.neighbourhood == 16 else OFFSETS_8
+            self._lattices[key] = _Lattice(tuple(bounds), self.grid_size, offsets)
+        return self._lattices[key]
+
+    def _prepare(self, scene: Scene, goal: np.ndarray, lat: _Lattice) -> _Prepared:
+        key = (scene.key(), goal.tobytes(), self.grid_size, self.neighbourhood, self.guard, self.guard_margin,
+               self.robot_radius)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        t0 = time.perf_counter()
+        obs, g = self._tensors(scene, goal)
+        with torch.no_grad():
+            h_half = self.model.lie_field(obs, g, torch.as_tensor(lat.half_points))
+            gm = expsym(h_half).numpy()
+        t1 = time.perf_counter()
+        gxx, gxy, gyy = gm[:, 0, 0], gm[:, 0, 1], gm[:, 1, 1]
+        dx, dy = lat.delta[:, 0], lat.delta[:, 1]
+
+        def f(idx):
+            return np.sqrt(gxx[idx] * dx * dx + 2 * gxy[idx] * dx * dy + gyy[idx] * dy * dy)
+
+        cost = (f(lat.h_src) + 4.0 * f(lat.h_mid) + f(lat.h_dst)) / 6.0      # Simpson's rule per edge
+        keep = np.ones(len(cost), dtype=bool)
+        if self.guard:
+            keep &= ~self._guarded(lat, inflate(scene.obstacles, self.robot_radius))
+        counts = np.add.reduceat(keep, lat.indptr[:-1]) if len(keep) else np.zeros(lat.n * lat.n, int)
+        counts[np.diff(lat.indptr) == 0] = 0
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        graph = csr_matrix((cost[keep], lat.dst[keep], indptr), shape=(lat.n * lat.n,) * 2)
+        t2 = time.perf_counter()
+        prep = _Prepared(h_half, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+        self._cache[key] = prep
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return prep
+
+    def _guarded(self, lat: _Lattice, discs: np.ndarray) -> np.ndarray:
+        """Edges whose exact segment-to-disc clearance is ≤ guard_margin (only edges near a disc are tested)."""
+        bad = np.zeros(len(lat.src), dtype=bool)
+        a_all = lat.nodes[lat.src]
+        for x, y, r in discs:
+            near = lat.nodes_near((x, y), r + lat.max_edge + self.guard_margin)
+            if len(near) == 0:
+                continue
+            e = np.concatenate([np.arange(lat.indptr[k], lat.indptr[k + 1]) for k in near]) \
+                if len(near) < 64 else _edge_range(lat.indptr, near)
+            a = a_all[e]
+            d = segment_point_distance(a, a + lat.delta[e], np.array([x, y])) - r
+            bad[e[d <= self.guard_margin]] = True
+        return bad
+
+    # ------------------------------------------------------------------ planning
+    def _fail(self, reason, message, start, goal, t_start, timings=None) -> PlanResult:
+        timings = dict(timings or {})
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return PlanResult(False, False, reason, message, np.zeros((0, 2)), np.asarray(start, float),
+                          np.asarray(goal, float), timings=timings)
+
+    def relax_goal(self, goal: np.ndarray, discs: np.ndarray, bounds, tolerance: float) -> np.ndarray | None:
+        """Nearest free point within ``tolerance`` of an obstructed goal (GetPlan semantics), else None."""
+        if tolerance <= 0:
+            return None
+        cands = []
+        for x, y, r in discs:
+            v = goal - np.array([x, y])
+            n = np.hypot(*v)
+            u = v / n if n > 1e-12 else np.array([1.0, 0.0])
+            cands.append(np.array([x, y]) + u * (r + 1e-6 + self.guard_margin))
+        ang = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+        for rad in np.linspace(tolerance / 16, tolerance, 16):
+            cands.extend(goal + rad * np.stack([np.cos(ang), np.sin(ang)], -1))
+        cands = np.array(cands)
+        d = np.hypot(*(cands - goal).T)
+        for i in np.argsort(d):
+            p = cands[i]
+            if d[i] <= tolerance and inside_bounds(p, bounds) and len(occupied_by(p, discs, self.guard_margin)) == 0:
+                return p
+        return None
+
+    def plan(self, scene: Scene, start=None, goal=None, goal_tolerance: float = 0.0) -> PlanResult:
+        """Plan from start to goal (default: the scene's) on the scene's discs; never raises on bad points."""
+        t_start = time.perf_counter()
+        start = np.asarray(scene.start if start is None else start, float).reshape(-1)
+        goal = np.asarray(scene.goal if goal is None else goal, float).reshape(-1)
+        if start.shape != (2,) or goal.shape != (2,) or not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
+            return self._fail("INVALID_INPUT", f"start {start.tolist()} / goal {goal.tolist()} must be finite [x, y]",
+                              start[:2] if start.size >= 2 else np.zeros(2), goal[:2] if goal.size >= 2 else np.zeros(2), t_start)
+        if not (isinstance(goal_tolerance, (int, float)) and math.isfinite(goal_tolerance) and goal_tolerance >= 0):
+            return self._fail("INVALID_INPUT", f"goal tolerance must be finite and >= 0, got {goal_tolerance!r}",
+                              start, goal, t_start)
+        bounds = scene.bounds
+        discs = inflate(scene.obstacles, self.robot_radius)
+        if not inside_bounds(start, bounds):
+            return self._fail("START_OUTSIDE_MAP", f"start {start.tolist()} outside bounds {list(bounds)}", start, goal, t_start)
+        if not inside_bounds(goal, bounds):
+            return self._fail("GOAL_OUTSIDE_MAP", f"goal {goal.tolist()} outside bounds {list(bounds)}", start, goal, t_start)
+        if len(occupied_by(start, discs)):
+            return self._fail("START_OCCUPIED", f"start {start.tolist()} inside obstacle(s) "
+                              f"{occupied_by(start, discs).tolist()} (robot_radius {self.robot_radius})", start, goal, t_start)
+        if len(occupied_by(goal, discs)):
+            relaxed = self.relax_goal(goal, discs, bounds, goal_tolerance)
+            if relaxed is None:
+                return self._fail("GOAL_OCCUPIED", f"goal {goal.tolist()} inside obstacle(s) "
+                                  f"{occupied_by(goal, discs).tolist()} and no free point within tolerance "
+                                  f"{goal_tolerance}", start, goal, t_start)
+            goal = relaxed
+
+        lat = self._lattice(bounds)
+        prep = self._prepare(scene, goal, lat)
+        timings = {"field": prep.t_field, "graph": prep.t_graph}
+        t0 = time.perf_counter()
+        s_node = self._entry_node(lat, start, discs)
+        t_node = self._entry_node(lat, goal, discs)
+        grid_path = None
+        if s_node is not None and t_node is not None:
+            dist, pred = dijkstra(prep.graph, directed=True, indices=s_node, return_predecessors=True)
+            if math.isfinite(dist[t_node]):
+                chain = [t_node]
+                while chain[-1] != s_node:
+                    chain.append(pred[chain[-1]])
+                grid_path = np.vstack([start, lat.nodes[chain[::-1]], goal])
+        timings["search"] = (time.perf_counter() - t0) * 1e3
+        if grid_path is None:
+            return self._fail("NO_VALID_PATH", "no path from start to goal on the "
+                              f"{lat.n}x{lat.n} grid{' with the geometric guard' if self.guard else ''}",
+                              start, goal, t_start, timings)
+        grid_path = _dedupe(grid_path)
+
+        t0 = time.perf_counter()
+        metric = self.metric_fn(scene, goal)
+        with torch.no_grad():
+            cost_grid = float(path_cost(metric, torch.as_tensor(grid_path), step=self.cost_step))
+        path, cost, refined = grid_path, cost_grid, False
+        clear_grid = polyline_clearance(grid_path, discs)
+        if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
+            cand = self._refine(lat, prep.h_half, grid_path, discs if self.guard else np.zeros((0, 3)))
+            if cand is not None:
+                clear_c = polyline_clearance(cand, discs)
+                ok_geom = clear_c > self.guard_margin if (self.guard or clear_grid > 0) else True
+                inside = np.all((cand[:, 0] >= bounds[0]) & (cand[:, 0] <= bounds[1]) &
+                                (cand[:, 1] >= bounds[2]) & (cand[:, 1] <= bounds[3]))
+                if ok_geom and inside:
+                    with torch.no_grad():
+                        c_cost = float(path_cost(metric, torch.as_tensor(cand), step=self.cost_step))
+                    if c_cost < cost_grid:
+                        path, cost, refined = cand, c_cost, True
+        timings["refine"] = (time.perf_counter() - t0) * 1e3
+
+        t0 = time.perf_counter()
+        clearance = polyline_clearance(path, discs)
+        free = clearance > 0
+        timings["verify"] = (time.perf_counter() - t0) * 1e3
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        reason, message = ("", "ok") if free else (
+            "PATH_IN_COLLISION", f"the metric geodesic penetrates an obstacle (clearance {clearance:.4f}); "
+                                 "enable the geometric guard to exclude such paths")
+        return PlanResult(free, free, reason, message, path, start, goal, cost=cost, cost_grid=cost_grid,
+                          length=polyline_length(path), clearance=clearance, refined=refined, timings=timings)
+
+    def _entry_node(self, lat: _Lattice, p: np.ndarray, discs: np.ndarray) -> int | None:
+        """The grid node a point joins: nearest node reachable by a straight segment that passes the guard."""
+        near = lat.nodes_near(p, 2.5 * max(lat.hx, lat.hy))
+        if len(near) == 0:
+            return None
+        pts = lat.nodes[near]
+        d = np.hypot(*(pts - p).T)
+        if self.guard and len(discs):
+            ok = segments_clearance(np.repeat(p[None], len(pts), 0), pts, discs) > self.guard_margin
+            near, d = near[ok], d[ok]
+        return int(near[np.argmin(d)]) if len(near) else None
+
+    def _refine(self, lat: _Lattice, h_half: torch.Tensor, path: np.ndarray, discs: np.ndarray) -> np.ndarray | None:
+        """Minimise the discretised path cost under interpolated G over the interior waypoints (L-BFGS).
+
+        With the guard on, a quadratic penalty keeps waypoints and segment midpoints outside the
+        discs grown by twice the guard margin (exact geometry); the result is verified afterwards.
+        """
+        n = int(np.clip(len(path), 8, 96))
+        init = resample_polyline(path, n)
+        x = torch.tensor(init[1:-1], dtype=torch.float64, requires_grad=True)
+        a, b = torch.as_tensor(init[:1]), torch.as_tensor(init[-1:])
+        metric = lambda q: expsym(lat.interpolate(h_half, q))
+        opt = torch.optim.LBFGS([x], lr=1.0, max_iter=self.refine_iters, line_search_fn="strong_wolfe")
+        spring = 1e-3 / n
+        centres = torch.as_tensor(discs[:, :2])
+        radii = torch.as_tensor(discs[:, 2]) + 2 * self.guard_margin + 0.25 * lat.max_edge / 2
+
+        def closure():
+            opt.zero_grad()
+            p = torch.cat([a, x, b])
+            seg = p[1:] - p[:-1]
+            loss = polyline_cost(metric, p, samples=2) + spring * (seg * seg).sum() * n
+            if len(centres):
+                q = torch.cat([p, 0.5 * (p[1:] + p[:-1])])
+                d = torch.sqrt(((q[:, None] - centres[None]) ** 2).sum(-1) + 1e-18) - radii[None]
+                loss = loss + 1e3 * torch.relu(-d).pow(2).sum()
+            loss.backward()
+            return loss
+
+        try:
+            opt.step(closure)
+        except RuntimeError:
+            return None
+        out = torch.cat([a, x.detach(), b]).numpy()
+        return out if np.all(np.isfinite(out)) else None
+
+
+def _edge_range(indptr: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Concatenated CSR edge ranges of the given nodes, vectorised."""
+    starts, ends = indptr[nodes], indptr[nodes + 1]
+    lens = ends - starts
+    offs = np.repeat(starts - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens)
+    return np.arange(lens.sum()) + offs
+
+
+def _dedupe(path: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.any(np.abs(np.diff(path, axis=0)) > 1e-12, axis=1)
+    return path[keep]

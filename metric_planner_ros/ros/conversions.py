@@ -1,0 +1,344 @@
+"""Conversions between ROS 2 messages and the core's plain objects.
+
+This is the only module that knows both worlds. Every function here is pure: it needs the
+message classes but no node, context or executor, so it is unit-tested on its own.
+
+Rules (see README, "Interfaces"):
+
+- Obstacles arrive as ``visualization_msgs/MarkerArray``. A CYLINDER or SPHERE marker with
+  action ADD (== MODIFY) is a disc at ``pose.position`` (x, y) with radius ``scale.x / 2``,
+  keyed by ``(ns, id)``; DELETE removes that key, DELETEALL clears every disc. Markers of other
+  types are ignored and reported as warnings (returned, never logged here).
+- Poses must be finite and in the global frame (an empty ``frame_id`` is taken to mean the
+  global frame, for hand-written ``ros2 topic pub`` messages). There is no tf.
+- Bad input raises :class:`InputError`; callers keep their previous state.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable, Mapping
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion
+from nav_msgs.msg import Path
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+DISC_TYPES = {Marker.CYLINDER: 'CYLINDER', Marker.SPHERE: 'SPHERE'}
+_TYPE_NAMES = {getattr(Marker, n): n for n in (
+    'ARROW', 'CUBE', 'SPHERE', 'CYLINDER', 'LINE_STRIP', 'LINE_LIST', 'CUBE_LIST', 'SPHERE_LIST',
+    'POINTS', 'TEXT_VIEW_FACING', 'MESH_RESOURCE', 'TRIANGLE_LIST', 'ARROW_STRIP')}
+
+OBSTACLE_HEIGHT = 0.2       # visual height (m) of obstacle cylinders we publish
+FIELD_THICKNESS = 0.01      # scale.z of metric-field ellipses
+FIELD_MIN_FRACTION = 0.08   # smallest ellipse axis, as a fraction of the sample spacing
+FIELD_MAX_FRACTION = 0.95   # largest ellipse axis, as a fraction of the sample spacing
+
+
+class InputError(ValueError):
+    """A message that cannot be used; ``problems`` lists one human-readable line per problem."""
+
+    def __init__(self, problems: Iterable[str] | str):
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        super().__init__('; '.join(self.problems))
+
+
+# ---------------------------------------------------------------------------------- helpers
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def check_frame(frame_id: str, global_frame: str, what: str) -> None:
+    """Raise InputError unless ``frame_id`` is the global frame (or empty, meaning it)."""
+    if frame_id and frame_id != global_frame:
+        raise InputError(f"{what} is in frame '{frame_id}' but the planner works in "
+                         f"'{global_frame}' (no tf here); message ignored")
+
+
+def yaw_to_quaternion(yaw: float) -> Quaternion:
+    """Rotation about +z by ``yaw`` radians."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def quaternion_to_yaw(q: Quaternion) -> float:
+    """Yaw (rotation about +z) of a quaternion."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _header(frame_id: str, stamp: Time | None) -> Header:
+    return Header(frame_id=frame_id, stamp=stamp if stamp is not None else Time())
+
+
+# ---------------------------------------------------------------------------------- obstacles
+def apply_marker_array(discs: Mapping[tuple[str, int], tuple[float, float, float]],
+                       msg: MarkerArray, global_frame: str
+                       ) -> tuple[dict[tuple[str, int], tuple[float, float, float]], list[str]]:
+    """Apply a MarkerArray to a disc dictionary keyed by (ns, id).
+
+    Returns ``(new_discs, warnings)``; ``discs`` is not modified. Raises InputError (and the
+    whole message is rejected) on an empty array, a non-finite position or scale, a radius
+    <= 0 or an ADD marker in a frame other than ``global_frame``.
+    """
+    if len(msg.markers) == 0:
+        raise InputError('empty MarkerArray: no obstacle changes (send a DELETEALL marker to clear)')
+    out = dict(discs)
+    warnings: list[str] = []
+    problems: list[str] = []
+    for i, m in enumerate(msg.markers):
+        key = (m.ns, int(m.id))
+        label = f"marker[{i}] (ns='{m.ns}', id={m.id})"
+        if m.action == Marker.DELETEALL:
+            out.clear()
+        elif m.action == Marker.DELETE:
+            if out.pop(key, None) is None:
+                warnings.append(f'{label}: DELETE of an unknown obstacle, ignored')
+        elif m.action == Marker.ADD:  # ADD == MODIFY
+            if m.type not in DISC_TYPES:
+                name = _TYPE_NAMES.get(m.type, f'type {m.type}')
+                warnings.append(f'{label}: {name} markers are not obstacles '
+                                f'(only CYLINDER and SPHERE are), ignored')
+                continue
+            if m.header.frame_id and m.header.frame_id != global_frame:
+                problems.append(f"{label}: frame '{m.header.frame_id}' is not the global frame "
+                                f"'{global_frame}' (no tf here)")
+                continue
+            p, s = m.pose.position, m.scale
+            if not _finite(p.x, p.y, p.z, s.x, s.y, s.z):
+                problems.append(f'{label}: non-finite position {[p.x, p.y, p.z]} or scale {[s.x, s.y, s.z]}')
+                continue
+            radius = s.x / 2.0
+            if radius <= 0.0:
+                problems.append(f'{label}: radius scale.x/2 = {radius:g} must be > 0')
+                continue
+            if abs(s.y - s.x) > 1e-6 * max(1.0, abs(s.x)):
+                warnings.append(f'{label}: scale.y {s.y:g} != scale.x {s.x:g}; using radius scale.x/2')
+            out[key] = (float(p.x), float(p.y), float(radius))
+        else:
+            problems.append(f'{label}: unknown action {m.action}')
+    if problems:
+        raise InputError(problems)
+    return out, warnings
+
+
+def discs_array(discs: Mapping[tuple[str, int], tuple[float, float, float]]) -> np.ndarray:
+    """The disc dictionary as an (N, 3) float array of (x, y, r), in key order."""
+    if not discs:
+        return np.zeros((0, 3))
+    return np.array([discs[k] for k in sorted(discs)], dtype=float).reshape(-1, 3)
+
+
+def discs_to_marker_array(discs: np.ndarray, frame_id: str, stamp: Time | None = None,
+                          ns: str = 'obstacles', height: float = OBSTACLE_HEIGHT) -> MarkerArray:
+    """DELETEALL followed by one CYLINDER marker per disc (x, y, r), ids 0..N-1 in ``ns``."""
+    header = _header(frame_id, stamp)
+    arr = MarkerArray()
+    arr.markers.append(Marker(header=header, ns=ns, id=0, action=Marker.DELETEALL))
+    for i, (x, y, r) in enumerate(np.asarray(discs, dtype=float).reshape(-1, 3)):
+        m = Marker(header=header, ns=ns, id=i, type=Marker.CYLINDER, action=Marker.ADD)
+        m.pose.position = Point(x=float(x), y=float(y), z=height / 2.0)
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = float(2.0 * r)
+        m.scale.z = float(height)
+        m.color = ColorRGBA(r=0.35, g=0.35, b=0.4, a=0.9)
+        arr.markers.append(m)
+    return arr
+
+
+# ---------------------------------------------------------------------------------- poses
+def pose_to_xy(msg: PoseStamped | PoseWithCovarianceStamped, global_frame: str,
+               what: str = 'pose') -> np.ndarray:
+    """(x, y) of a PoseStamped or PoseWithCovarianceStamped; InputError on bad frame / NaN."""
+    if isinstance(msg, PoseWithCovarianceStamped):
+        pose = msg.pose.pose
+    elif isinstance(msg, PoseStamped):
+        pose = msg.pose
+    else:
+        raise InputError(f'{what}: unsupported message type {type(msg).__name__}')
+    check_frame(msg.header.frame_id, global_frame, what)
+    p, q = pose.position, pose.orientation
+    if not _finite(p.x, p.y, p.z):
+        raise InputError(f'{what}: non-finite position ({p.x}, {p.y}, {p.z}); message ignored')
+    if not _finite(q.x, q.y, q.z, q.w):
+        raise InputError(f'{what}: non-finite orientation; message ignored')
+    return np.array([float(p.x), float(p.y)])
+
+
+def xy_to_pose_stamped(x: float, y: float, frame_id: str, stamp: Time | None = None,
+                       yaw: float = 0.0) -> PoseStamped:
+    """A PoseStamped at (x, y, 0) with the given yaw."""
+    return PoseStamped(header=_header(frame_id, stamp),
+                       pose=Pose(position=Point(x=float(x), y=float(y), z=0.0),
+                                 orientation=yaw_to_quaternion(yaw)))
+
+
+def xy_to_pose_with_covariance(x: float, y: float, frame_id: str, stamp: Time | None = None,
+                               yaw: float = 0.0) -> PoseWithCovarianceStamped:
+    """A PoseWithCovarianceStamped (as RViz's 2D Pose Estimate sends) at (x, y)."""
+    msg = PoseWithCovarianceStamped(header=_header(frame_id, stamp))
+    msg.pose.pose = xy_to_pose_stamped(x, y, frame_id, stamp, yaw).pose
+    cov = np.zeros(36)
+    cov[0] = cov[7] = 0.25
+    cov[35] = 0.0685
+    msg.pose.covariance = cov.tolist()
+    return msg
+
+
+# ---------------------------------------------------------------------------------- paths
+def path_to_msg(path: np.ndarray, frame_id: str, stamp: Time | None = None) -> Path:
+    """A core path (N, 2) as nav_msgs/Path; each pose faces the next waypoint."""
+    header = _header(frame_id, stamp)
+    pts = np.asarray(path, dtype=float).reshape(-1, 2)
+    msg = Path(header=header)
+    yaw = 0.0
+    for i, (x, y) in enumerate(pts):
+        if i + 1 < len(pts):
+            dx, dy = pts[i + 1] - pts[i]
+            if dx * dx + dy * dy > 0.0:
+                yaw = math.atan2(dy, dx)
+        msg.poses.append(xy_to_pose_stamped(x, y, frame_id, stamp, yaw))
+    return msg
+
+
+def path_from_msg(msg: Path) -> np.ndarray:
+    """The (N, 2) waypoints of a nav_msgs/Path."""
+    if not msg.poses:
+        return np.zeros((0, 2))
+    return np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float)
+
+
+# ---------------------------------------------------------------------------------- metric field
+def field_lattice(bounds, grid_size: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every ``stride``-th node of the planner's grid_size x grid_size lattice over bounds."""
+    xmin, xmax, ymin, ymax = (float(v) for v in bounds)
+    stride = max(1, int(stride))
+    xs = np.linspace(xmin, xmax, int(grid_size))[::stride]
+    ys = np.linspace(ymin, ymax, int(grid_size))[::stride]
+    return xs, ys
+
+
+def ellipse_axes(G: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Ellipse geometry for metric tensors ``G`` (..., 2, 2).
+
+    The unit ball of a metric is an ellipse whose semi-axis along eigenvector v_i is
+    1/sqrt(lambda_i): the long axis is the cheapest direction. Lengths are normalised over the
+    whole field (95th percentile of the long axis maps to ``FIELD_MAX_FRACTION * spacing``) and
+    clipped to ``[FIELD_MIN_FRACTION, FIELD_MAX_FRACTION] * spacing``, so they are never zero or
+    NaN. Returns ``(long, short, yaw, log_det, valid)`` with the shape of G's leading axes;
+    ``yaw`` is the angle of the cheap eigenvector, ``valid`` is False where G was not finite
+    (those samples get a unit metric).
+    """
+    G = np.array(G, dtype=float)
+    lead = G.shape[:-2]
+    G = G.reshape(-1, 2, 2)
+    valid = np.all(np.isfinite(G), axis=(1, 2))
+    G[~valid] = np.eye(2)
+    G = 0.5 * (G + np.swapaxes(G, 1, 2))
+    lam, vec = np.linalg.eigh(G)            # ascending: lam[:, 0] is the cheapest direction
+    scale = np.maximum(np.abs(lam).max(axis=1, keepdims=True), 1e-300)
+    lam = np.maximum(lam, 1e-12 * scale)    # positive, finite
+    long_raw = 1.0 / np.sqrt(lam[:, 0])
+    short_raw = 1.0 / np.sqrt(lam[:, 1])
+    yaw = np.arctan2(vec[:, 1, 0], vec[:, 0, 0])
+    log_det = np.log(lam[:, 0]) + np.log(lam[:, 1])
+    spacing = float(spacing) if np.isfinite(spacing) and spacing > 0 else 1.0
+    lo, hi = FIELD_MIN_FRACTION * spacing, FIELD_MAX_FRACTION * spacing
+    ref = float(np.percentile(long_raw[valid], 95)) if valid.any() else 1.0
+    ref = ref if np.isfinite(ref) and ref > 0 else 1.0
+    long_ax = np.clip(long_raw / ref * hi, lo, hi)
+    short_ax = np.minimum(np.clip(short_raw / ref * hi, lo, hi), long_ax)
+    long_ax = np.nan_to_num(long_ax, nan=lo, posinf=hi, neginf=lo)
+    short_ax = np.nan_to_num(short_ax, nan=lo, posinf=hi, neginf=lo)
+    yaw = np.nan_to_num(yaw)
+    return (long_ax.reshape(lead), short_ax.reshape(lead), yaw.reshape(lead),
+            log_det.reshape(lead), valid.reshape(lead))
+
+
+def _cost_colour(t: float) -> ColorRGBA:
+    """t in [0, 1]: 0 (cheap) blue -> cyan -> yellow -> red (expensive)."""
+    t = min(1.0, max(0.0, t if math.isfinite(t) else 0.5))
+    stops = [(0.0, (0.1, 0.2, 0.9)), (0.35, (0.1, 0.8, 0.9)), (0.7, (0.95, 0.9, 0.1)), (1.0, (0.9, 0.1, 0.1))]
+    for (t0, c0), (t1, c1) in zip(stops, stops[1:]):
+        if t <= t1:
+            u = (t - t0) / (t1 - t0)
+            r, g, b = (a + u * (c - a) for a, c in zip(c0, c1))
+            return ColorRGBA(r=float(r), g=float(g), b=float(b), a=0.8)
+    return ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.8)
+
+
+def metric_field_to_marker_array(xs: np.ndarray, ys: np.ndarray, G: np.ndarray, frame_id: str,
+                                 stamp: Time | None = None, ns: str = 'metric_field') -> MarkerArray:
+    """A metric field sampled at the lattice (xs, ys) as ellipses.
+
+    ``G`` has shape (len(ys), len(xs), 2, 2). The array starts with a DELETEALL marker, then one
+    flat CYLINDER per sample: scale.x along the cheapest direction (the yaw of the pose),
+    scale.y across it, coloured by log det G (blue = cheap, red = expensive).
+    """
+    xs = np.asarray(xs, dtype=float).ravel()
+    ys = np.asarray(ys, dtype=float).ravel()
+    G = np.asarray(G, dtype=float)
+    if G.shape != (len(ys), len(xs), 2, 2):
+        raise ValueError(f'metric field shape {G.shape} != {(len(ys), len(xs), 2, 2)}')
+    steps = [np.min(np.diff(a)) for a in (xs, ys) if len(a) > 1]
+    spacing = float(min(steps)) if steps else 0.1
+    long_ax, short_ax, yaw, log_det, valid = ellipse_axes(G, spacing)
+    finite = log_det[valid]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
+    header = _header(frame_id, stamp)
+    arr = MarkerArray()
+    arr.markers.append(Marker(header=header, ns=ns, id=0, action=Marker.DELETEALL))
+    k = 0
+    for j, y in enumerate(ys):
+        for i, x in enumerate(xs):
+            m = Marker(header=header, ns=ns, id=k, type=Marker.CYLINDER, action=Marker.ADD)
+            m.pose.position = Point(x=float(x), y=float(y), z=0.0)
+            m.pose.orientation = yaw_to_quaternion(float(yaw[j, i]))
+            m.scale.x = float(long_ax[j, i])
+            m.scale.y = float(short_ax[j, i])
+            m.scale.z = FIELD_THICKNESS
+            if valid[j, i]:
+                m.color = _cost_colour((log_det[j, i] - lo) / (hi - lo) if hi > lo else 0.5)
+            else:
+                m.color = ColorRGBA(r=0.5, g=0.5, b=0.5, a=0.5)
+            arr.markers.append(m)
+            k += 1
+    return arr
+
+
+# ---------------------------------------------------------------------------------- diagnostics
+def _fmt(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return 'true' if v else 'false'
+    if isinstance(v, (float, np.floating)):
+        return f'{float(v):.6g}'
+    return str(v)
+
+
+def plan_result_to_diagnostics(result, stamp: Time | None = None, source: str = '',
+                               name: str = 'metric_planner: plan',
+                               hardware_id: str = 'metric_planner') -> DiagnosticArray:
+    """The core's PlanResult as a DiagnosticArray with one status (OK on success, WARN otherwise)."""
+    ok = bool(result.success)
+    status = DiagnosticStatus(
+        level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN,
+        name=name, hardware_id=hardware_id,
+        message='plan found' if ok else f'{result.reason or "FAILED"}: {result.message}')
+    values = [('success', ok), ('reason', result.reason or ''), ('message', result.message or ''),
+              ('source', source), ('collision_free', bool(result.collision_free)),
+              ('cost', result.cost), ('cost_grid', result.cost_grid), ('length', result.length),
+              ('clearance', result.clearance), ('waypoints', len(np.asarray(result.path).reshape(-1, 2)))]
+    for key, ms in sorted((getattr(result, 'timings', None) or {}).items()):
+        values.append((f'time_{key}_ms', float(ms)))
+    status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values]
+    return DiagnosticArray(header=Header(stamp=stamp if stamp is not None else Time()), status=[status])
+
+
+def plan_summary(result, source: str = '') -> str:
+    """One log line for a PlanResult: status, cost, length, clearance and total ms."""
+    total = (getattr(result, 'timings', None) or {}).get('total', float('nan'))
+    head = f'plan[{source}] ' if source else 'plan '
+    if result.success:
+        return (f'{head}OK cost={result.cost:.4f} length={result.length:.3f} m '
+                f'clearance={result.clearance:.3f} m waypoints={len(result.path)} time={total:.1f} ms')
+    return f'{head}FAILED {result.reason}: {result.message} (time={total:.1f} ms)'
