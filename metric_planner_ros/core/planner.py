@@ -9,6 +9,7 @@ Pipeline for one request (each stage timed):
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections import OrderedDict
@@ -95,6 +96,17 @@ class _Lattice:
         self.indptr = np.concatenate([[0], np.cumsum(valid.sum(1))])
         self.max_edge = float(np.max(np.hypot(self.delta[:, 0], self.delta[:, 1])))
 
+    def node_to_half(self, h: torch.Tensor) -> torch.Tensor:
+        """Node-lattice field (n*n, C) -> half lattice (m*m, C): midpoints get the mean of their nodes."""
+        n, m = self.n, self.m
+        hn = h.reshape(n, n, -1)
+        out = torch.empty(m, m, hn.shape[-1], dtype=h.dtype)
+        out[0::2, 0::2] = hn
+        out[0::2, 1::2] = 0.5 * (hn[:, :-1] + hn[:, 1:])
+        out[1::2, 0::2] = 0.5 * (hn[:-1] + hn[1:])
+        out[1::2, 1::2] = 0.25 * (hn[:-1, :-1] + hn[:-1, 1:] + hn[1:, :-1] + hn[1:, 1:])
+        return out.reshape(m * m, -1)
+
     def node_of(self, p) -> int:
         xmin, _, ymin, _ = self.bounds
         j = int(np.clip(round((p[0] - xmin) / self.hx), 0, self.n - 1))
@@ -135,15 +147,19 @@ class MetricPlanner:
     """Plans geodesics of the learned metric G(s) = exp(H(s)) on a grid, then refines and verifies them."""
 
     OPTIONS = ("grid_size", "neighbourhood", "guard", "guard_margin", "robot_radius", "refine", "refine_iters",
-               "cost_step", "cache_size")
+               "cost_step", "cache_size", "field_resolution")
 
     def __init__(self, model: MetricNet, meta: dict | None = None, **options):
         self.model = model.double().eval()
         for p in self.model.parameters():
             p.requires_grad_(False)
+        # float32 twin for the lattice field (memory-bound elementwise work: ~2x faster); exact path
+        # costs and verification use the float64 model.
+        self._model32 = copy.deepcopy(self.model).float()
         self.meta = dict(meta or {})
         self.grid_size, self.neighbourhood, self.guard, self.guard_margin = 101, 16, True, 0.002
-        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 30, 0.01, 8
+        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 20, 0.01, 8
+        self.field_resolution = "node"
         self._lattices: dict[tuple, _Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
         self.configure(**options)
@@ -175,11 +191,12 @@ class MetricPlanner:
             "refine_iters": lambda v: isinstance(v, int) and 0 <= v <= 1000,
             "cost_step": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 1e-4 <= v <= 1,
             "cache_size": lambda v: isinstance(v, int) and 1 <= v <= 1024,
+            "field_resolution": lambda v: v in ("node", "half"),
         }
         limits = {"grid_size": "an int in [11, 1001]", "neighbourhood": "8 or 16", "guard": "a bool",
                   "refine": "a bool", "guard_margin": "a number in [0, 1)", "robot_radius": "a number in [0, 10)",
                   "refine_iters": "an int in [0, 1000]", "cost_step": "a number in [1e-4, 1]",
-                  "cache_size": "an int in [1, 1024]"}
+                  "cache_size": "an int in [1, 1024]", "field_resolution": "'node' or 'half'"}
         for k, v in options.items():
             if not checks[k](v):
                 raise ValueError(f"planner option {k}={v!r} rejected: must be {limits[k]}")
@@ -229,14 +246,19 @@ class MetricPlanner:
 
     def _prepare(self, scene: Scene, goal: np.ndarray, lat: _Lattice) -> _Prepared:
         key = (scene.key(), goal.tobytes(), self.grid_size, self.neighbourhood, self.guard, self.guard_margin,
-               self.robot_radius)
+               self.robot_radius, self.field_resolution)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
         t0 = time.perf_counter()
         obs, g = self._tensors(scene, goal)
         with torch.no_grad():
-            h_half = self.model.lie_field(obs, g, torch.as_tensor(lat.half_points))
+            if self.field_resolution == "half":   # network at every node and edge midpoint
+                h_half = self._model32.lie_field(obs.float(), g.float(), torch.as_tensor(lat.half_points).float())
+            else:                                 # network at nodes, log-Euclidean midpoints (mean of H)
+                h_half = lat.node_to_half(self._model32.lie_field(obs.float(), g.float(),
+                                                                  torch.as_tensor(lat.nodes).float()))
+            h_half = h_half.double()
             gm = expsym(h_half).numpy()
         t1 = time.perf_counter()
         gxx, gxy, gyy = gm[:, 0, 0], gm[:, 0, 1], gm[:, 1, 1]
@@ -401,7 +423,7 @@ class MetricPlanner:
         With the guard on, a quadratic penalty keeps waypoints and segment midpoints outside the
         discs grown by twice the guard margin (exact geometry); the result is verified afterwards.
         """
-        n = int(np.clip(len(path), 8, 96))
+        n = int(np.clip(len(path), 8, 64))
         init = resample_polyline(path, n)
         x = torch.tensor(init[1:-1], dtype=torch.float64, requires_grad=True)
         a, b = torch.as_tensor(init[:1]), torch.as_tensor(init[-1:])
