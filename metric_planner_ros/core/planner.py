@@ -10,6 +10,7 @@ Pipeline for one request (each stage timed):
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import time
 from collections import OrderedDict
@@ -24,6 +25,8 @@ from scipy.sparse.csgraph import dijkstra
 
 from .checkpoint import SHIPPED, load_checkpoint
 from .cost import path_cost, polyline_cost
+from .fastfield import SlotTables, bound_sym_np, compose_tables, expsym_np, is_plain_metricnet
+from .fastrefine import PathObjective, bilinear_cells, refine_path
 from .geometry import inflate, polyline_clearance, polyline_length, resample_polyline, segment_point_distance, segments_clearance
 from .lie import expsym
 from .model import MetricNet, ModelConfig
@@ -95,6 +98,11 @@ class _Lattice:
         self.delta = np.stack([off[:, 0] * self.hx, off[:, 1] * self.hy], -1)[None].repeat(n * n, 0)[valid]
         self.indptr = np.concatenate([[0], np.cumsum(valid.sum(1))])
         self.max_edge = float(np.max(np.hypot(self.delta[:, 0], self.delta[:, 1])))
+        # dense (node, offset) layout of the edges: CSR data = dense.ravel()[valid_flat]
+        self.offsets = [tuple(int(v) for v in o) for o in off]
+        self.valid_flat = np.flatnonzero(valid.ravel())
+        self.mirror = [self.offsets.index((-dj, -di)) for dj, di in self.offsets]
+        self.positive = [k for k, (dj, di) in enumerate(self.offsets) if (di, dj) > (0, 0)]
 
     def node_to_half(self, h: torch.Tensor) -> torch.Tensor:
         """Node-lattice field (n*n, C) -> half lattice (m*m, C): midpoints get the mean of their nodes."""
@@ -139,15 +147,18 @@ class _Lattice:
 class _Prepared:
     """Per-scene cache: H on the half lattice, guarded edge costs and the CSR graph."""
 
-    def __init__(self, h_half: torch.Tensor, graph: csr_matrix, t_field: float, t_graph: float):
+    def __init__(self, h_half, graph: csr_matrix, t_field: float, t_graph: float, tables=None):
         self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
+        self.tables = tables          # fastfield.SlotTables of the scene (stock MetricNet), else None
+        self.cells = None             # bilinear cells of h_half for refinement (made on first use)
+        self.trees: dict[int, tuple] = {}   # goal node -> (dist, pred) of Dijkstra from the goal
 
 
 class MetricPlanner:
     """Plans geodesics of the learned metric G(s) = exp(H(s)) on a grid, then refines and verifies them."""
 
     OPTIONS = ("grid_size", "neighbourhood", "guard", "guard_margin", "robot_radius", "refine", "refine_iters",
-               "cost_step", "cache_size", "field_resolution")
+               "cost_step", "cache_size", "field_resolution", "search_stride")
 
     def __init__(self, model: MetricNet, meta: dict | None = None, **options):
         self.model = model.double().eval()
@@ -160,6 +171,8 @@ class MetricPlanner:
         self.grid_size, self.neighbourhood, self.guard, self.guard_margin = 101, 16, True, 0.002
         self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 20, 0.01, 8
         self.field_resolution = "node"
+        self.search_stride = 2        # search graph on every 2nd lattice node; edge midpoints on the lattice
+        self._fast = is_plain_metricnet(self.model)   # numpy composer applies (else the model's lie_field)
         self._lattices: dict[tuple, _Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
         self.configure(**options)
@@ -192,18 +205,24 @@ class MetricPlanner:
             "cost_step": lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 1e-4 <= v <= 1,
             "cache_size": lambda v: isinstance(v, int) and 1 <= v <= 1024,
             "field_resolution": lambda v: v in ("node", "half"),
+            "search_stride": lambda v: v in (1, 2) and not isinstance(v, bool),
         }
         limits = {"grid_size": "an int in [11, 1001]", "neighbourhood": "8 or 16", "guard": "a bool",
                   "refine": "a bool", "guard_margin": "a number in [0, 1)", "robot_radius": "a number in [0, 10)",
                   "refine_iters": "an int in [0, 1000]", "cost_step": "a number in [1e-4, 1]",
-                  "cache_size": "an int in [1, 1024]", "field_resolution": "'node' or 'half'"}
+                  "cache_size": "an int in [1, 1024]", "field_resolution": "'node' or 'half'",
+                  "search_stride": "1 or 2"}
         for k, v in options.items():
             if not checks[k](v):
                 raise ValueError(f"planner option {k}={v!r} rejected: must be {limits[k]}")
         for k, v in options.items():
-            setattr(self, k, int(v) if k in ("grid_size", "neighbourhood") else v)
+            setattr(self, k, int(v) if k in ("grid_size", "neighbourhood", "search_stride") else v)
         if options:
             self._cache.clear()
+
+    def clear_cache(self) -> None:
+        """Forget every cached per-scene field and graph (the next plan on any scene starts cold)."""
+        self._cache.clear()
 
     # ------------------------------------------------------------------ metric
     def _tensors(self, scene: Scene, goal=None):
@@ -221,10 +240,41 @@ class MetricPlanner:
         """G at the lattice xs × ys: array (len(ys), len(xs), 2, 2), float64."""
         xs, ys = np.asarray(xs, float), np.asarray(ys, float)
         gx, gy = np.meshgrid(xs, ys, indexing="xy")
-        pts = torch.as_tensor(np.stack([gx.ravel(), gy.ravel()], -1))
+        pts = np.stack([gx.ravel(), gy.ravel()], -1)
+        if self._fast:
+            h = bound_sym_np(compose_tables(self._tables(scene, scene.goal), pts, np.float64), self.model.cfg.h_max)
+            gxx, gxy, gyy = expsym_np(h)
+            return np.stack([gxx, gxy, gxy, gyy], -1).reshape(len(ys), len(xs), 2, 2)
         with torch.no_grad():
-            g = self.metric_fn(scene)(pts)
+            g = self.metric_fn(scene)(torch.as_tensor(pts))
         return g.numpy().reshape(len(ys), len(xs), 2, 2)
+
+    def _tables(self, scene: Scene, goal) -> SlotTables:
+        """Per-(keypoint, slot) constants of the stock composer for this scene (float64 model)."""
+        obs, g = self._tensors(scene, goal)
+        with torch.no_grad():
+            params = self.model.slot_params(obs, g)
+            mask = self.model.gate_mask(params)
+        keypoints = np.concatenate([np.asarray(scene.obstacles, float)[:, :2].reshape(-1, 2), g.numpy()[None]], 0)
+        radii = np.concatenate([np.asarray(scene.obstacles, float)[:, 2].reshape(-1), [1.0]])
+        return SlotTables(params, keypoints, radii, g.numpy(), mask)
+
+    def _exact_cost(self, prep: "_Prepared", metric, path: np.ndarray) -> float:
+        """Eq. (path_cost) of a polyline under the exact (float64) network metric, sub-steps <= cost_step."""
+        if prep.tables is None:
+            with torch.no_grad():
+                return float(path_cost(metric(), torch.as_tensor(path), step=self.cost_step))
+        seg = path[1:] - path[:-1]
+        lens = np.hypot(seg[:, 0], seg[:, 1])
+        k = np.maximum(np.ceil(lens / self.cost_step), 1).astype(np.intp)     # sub-steps per segment
+        idx = np.repeat(np.arange(len(seg)), k)
+        starts = np.cumsum(k) - k
+        frac = ((np.arange(int(k.sum())) - np.repeat(starts, k)) + 0.5) / k[idx]
+        q = path[:-1][idx] + frac[:, None] * seg[idx]
+        d = seg[idx] / k[idx][:, None]
+        h = bound_sym_np(compose_tables(prep.tables, q, np.float64), self.model.cfg.h_max)
+        gxx, gxy, gyy = expsym_np(h)
+        return float(np.sqrt(gxx * d[:, 0] ** 2 + 2.0 * gxy * d[:, 0] * d[:, 1] + gyy * d[:, 1] ** 2 + 1e-300).sum())
 
     def path_cost(self, scene: Scene, path: np.ndarray, goal=None) -> float:
         """Eq. (path_cost) of a polyline under this scene's metric, float64, sub-steps ≤ cost_step."""
@@ -235,66 +285,88 @@ class MetricPlanner:
                                    step=self.cost_step))
 
     # ------------------------------------------------------------------ preparation (cached)
+    def graph_size(self) -> int:
+        """Nodes per side of the search graph: grid_size, or every 2nd node of it with search_stride=2."""
+        return self.grid_size if self.search_stride == 1 else (self.grid_size + 2) // 2
+
     def _lattice(self, bounds) -> _Lattice:
-        key = (tuple(bounds), self.grid_size, self.neighbourhood)
+        key = (tuple(bounds), self.graph_size(), self.neighbourhood)
         if key not in self._lattices:
             if len(self._lattices) >= 4:
                 self._lattices.pop(next(iter(self._lattices)))
             offsets = OFFSETS_16 if self.neighbourhood == 16 else OFFSETS_8
-            self._lattices[key] = _Lattice(tuple(bounds), self.grid_size, offsets)
+            self._lattices[key] = _Lattice(tuple(bounds), self.graph_size(), offsets)
         return self._lattices[key]
 
     def _prepare(self, scene: Scene, goal: np.ndarray, lat: _Lattice) -> _Prepared:
         key = (scene.key(), goal.tobytes(), self.grid_size, self.neighbourhood, self.guard, self.guard_margin,
-               self.robot_radius, self.field_resolution)
+               self.robot_radius, self.field_resolution, self.search_stride)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
         t0 = time.perf_counter()
-        obs, g = self._tensors(scene, goal)
-        with torch.no_grad():
-            if self.field_resolution == "half":   # network at every node and edge midpoint
-                h_half = self._model32.lie_field(obs.float(), g.float(), torch.as_tensor(lat.half_points).float())
-            else:                                 # network at nodes, log-Euclidean midpoints (mean of H)
-                h_half = lat.node_to_half(self._model32.lie_field(obs.float(), g.float(),
-                                                                  torch.as_tensor(lat.nodes).float()))
-            h_half = h_half.double()
-            gm = expsym(h_half).numpy()
+        # network at every node and edge midpoint (search_stride=2: that is the grid_size lattice), or at
+        # the nodes only with log-Euclidean midpoints (search_stride=1, field_resolution="node")
+        half = self.search_stride == 2 or self.field_resolution == "half"
+        pts = lat.half_points if half else lat.nodes
+        tables = None
+        if self._fast:
+            tables = self._tables(scene, goal)
+            h = bound_sym_np(compose_tables(tables, pts, np.float32), self.model.cfg.h_max).astype(np.float64)
+        else:
+            obs, g = self._tensors(scene, goal)
+            with torch.no_grad():
+                h = self._model32.lie_field(obs.float(), g.float(), torch.as_tensor(pts).float()).double().numpy()
+        h_half = h if half else _node_to_half(h, lat.n)
+        gxx, gxy, gyy = expsym_np(h_half)
         t1 = time.perf_counter()
-        gxx, gxy, gyy = gm[:, 0, 0], gm[:, 0, 1], gm[:, 1, 1]
-        dx, dy = lat.delta[:, 0], lat.delta[:, 1]
-
-        def f(idx):
-            return np.sqrt(gxx[idx] * dx * dx + 2 * gxy[idx] * dx * dy + gyy[idx] * dy * dy)
-
-        cost = (f(lat.h_src) + 4.0 * f(lat.h_mid) + f(lat.h_dst)) / 6.0      # Simpson's rule per edge
-        keep = np.ones(len(cost), dtype=bool)
+        cost = _edge_costs(lat, gxx, gxy, gyy)
         if self.guard:
-            keep &= ~self._guarded(lat, inflate(scene.obstacles, self.robot_radius))
-        counts = np.add.reduceat(keep, lat.indptr[:-1]) if len(keep) else np.zeros(lat.n * lat.n, int)
-        counts[np.diff(lat.indptr) == 0] = 0
-        indptr = np.concatenate([[0], np.cumsum(counts)])
-        graph = csr_matrix((cost[keep], lat.dst[keep], indptr), shape=(lat.n * lat.n,) * 2)
+            keep = ~self._guarded(lat, inflate(scene.obstacles, self.robot_radius)).ravel()[lat.valid_flat]
+            c = np.concatenate([[0], np.cumsum(keep)])
+            graph = csr_matrix((cost[keep], lat.dst[keep], c[lat.indptr]), shape=(lat.n * lat.n,) * 2)
+        else:
+            graph = csr_matrix((cost, lat.dst, lat.indptr), shape=(lat.n * lat.n,) * 2)
         t2 = time.perf_counter()
-        prep = _Prepared(h_half, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+        prep = _Prepared(h_half, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables)
         self._cache[key] = prep
         while len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
         return prep
 
     def _guarded(self, lat: _Lattice, discs: np.ndarray) -> np.ndarray:
-        """Edges whose exact segment-to-disc clearance is ≤ guard_margin (only edges near a disc are tested)."""
-        bad = np.zeros(len(lat.src), dtype=bool)
-        a_all = lat.nodes[lat.src]
+        """Edges whose exact segment-to-disc clearance is <= guard_margin, as a dense (n, n, D) mask.
+
+        Only edges from nodes near a disc are tested; each undirected edge is tested once (from the
+        end with the positive offset) and both directions are removed, so the graph stays symmetric.
+        """
+        n, margin = lat.n, self.guard_margin
+        bad = np.zeros((n, n, len(lat.offsets)), dtype=bool)
+        pos = lat.positive
+        di = np.array([lat.offsets[k][1] for k in pos])
+        dj = np.array([lat.offsets[k][0] for k in pos])
+        neg = np.array([lat.mirror[k] for k in pos])
+        xmin, _, ymin, _ = lat.bounds
         for x, y, r in discs:
-            near = lat.nodes_near((x, y), r + lat.max_edge + self.guard_margin)
-            if len(near) == 0:
+            reach = r + lat.max_edge + margin
+            j0 = max(0, int(math.floor((x - reach - xmin) / lat.hx)))
+            j1 = min(n - 1, int(math.ceil((x + reach - xmin) / lat.hx)))
+            i0 = max(0, int(math.floor((y - reach - ymin) / lat.hy)))
+            i1 = min(n - 1, int(math.ceil((y + reach - ymin) / lat.hy)))
+            if j0 > j1 or i0 > i1:
                 continue
-            e = np.concatenate([np.arange(lat.indptr[k], lat.indptr[k + 1]) for k in near]) \
-                if len(near) < 64 else _edge_range(lat.indptr, near)
-            a = a_all[e]
-            d = segment_point_distance(a, a + lat.delta[e], np.array([x, y])) - r
-            bad[e[d <= self.guard_margin]] = True
+            ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+            ii, jj = ii.ravel()[:, None], jj.ravel()[:, None]
+            ti, tj = ii + di[None], jj + dj[None]                               # (B, D/2) edge ends
+            ok = (ti >= 0) & (ti < n) & (tj >= 0) & (tj < n)
+            ax, ay = xmin + jj * lat.hx, ymin + ii * lat.hy
+            ex, ey = dj[None] * lat.hx, di[None] * lat.hy
+            t = np.clip(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+            d = np.hypot(x - (ax + t * ex), y - (ay + t * ey)) - r
+            hit = ok & (d <= margin)
+            rows, cols = np.nonzero(hit)
+            bad[ii[rows, 0], jj[rows, 0], np.array(pos)[cols]] = True
+            bad[ti[rows, cols], tj[rows, cols], neg[cols]] = True
         return bad
 
     # ------------------------------------------------------------------ planning
@@ -361,12 +433,18 @@ class MetricPlanner:
         t_node = self._entry_node(lat, goal, discs)
         grid_path = None
         if s_node is not None and t_node is not None:
-            dist, pred = dijkstra(prep.graph, directed=True, indices=s_node, return_predecessors=True)
-            if math.isfinite(dist[t_node]):
-                chain = [t_node]
-                while chain[-1] != s_node:
-                    chain.append(pred[chain[-1]])
-                grid_path = np.vstack([start, lat.nodes[chain[::-1]], goal])
+            # edge costs and the guard are symmetric, so one Dijkstra tree from the goal answers every
+            # start on this scene: it is cached with the scene's graph
+            tree = prep.trees.get(t_node)
+            if tree is None:
+                tree = prep.trees[t_node] = dijkstra(prep.graph, directed=True, indices=t_node,
+                                                     return_predecessors=True)
+            dist, pred = tree
+            if math.isfinite(dist[s_node]):
+                chain = [s_node]
+                while chain[-1] != t_node:
+                    chain.append(int(pred[chain[-1]]))
+                grid_path = np.vstack([start, lat.nodes[chain], goal])
         timings["search"] = (time.perf_counter() - t0) * 1e3
         if grid_path is None:
             return self._fail("NO_VALID_PATH", "no path from start to goal on the "
@@ -375,21 +453,19 @@ class MetricPlanner:
         grid_path = _dedupe(grid_path)
 
         t0 = time.perf_counter()
-        metric = self.metric_fn(scene, goal)
-        with torch.no_grad():
-            cost_grid = float(path_cost(metric, torch.as_tensor(grid_path), step=self.cost_step))
+        metric = functools.lru_cache(maxsize=1)(lambda: self.metric_fn(scene, goal))   # torch fallback only
+        cost_grid = self._exact_cost(prep, metric, grid_path)
         path, cost, refined = grid_path, cost_grid, False
         clear_grid = polyline_clearance(grid_path, discs)
         if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
-            cand = self._refine(lat, prep.h_half, grid_path, discs if self.guard else np.zeros((0, 3)))
+            cand = self._refine(lat, prep, grid_path, discs if self.guard else np.zeros((0, 3)))
             if cand is not None:
                 clear_c = polyline_clearance(cand, discs)
                 ok_geom = clear_c > self.guard_margin if (self.guard or clear_grid > 0) else True
                 inside = np.all((cand[:, 0] >= bounds[0]) & (cand[:, 0] <= bounds[1]) &
                                 (cand[:, 1] >= bounds[2]) & (cand[:, 1] <= bounds[3]))
                 if ok_geom and inside:
-                    with torch.no_grad():
-                        c_cost = float(path_cost(metric, torch.as_tensor(cand), step=self.cost_step))
+                    c_cost = self._exact_cost(prep, metric, cand)
                     if c_cost < cost_grid:
                         path, cost, refined = cand, c_cost, True
         timings["refine"] = (time.perf_counter() - t0) * 1e3
@@ -417,40 +493,61 @@ class MetricPlanner:
             near, d = near[ok], d[ok]
         return int(near[np.argmin(d)]) if len(near) else None
 
-    def _refine(self, lat: _Lattice, h_half: torch.Tensor, path: np.ndarray, discs: np.ndarray) -> np.ndarray | None:
+    def _refine(self, lat: _Lattice, prep: _Prepared, path: np.ndarray, discs: np.ndarray) -> np.ndarray | None:
         """Minimise the discretised path cost under interpolated G over the interior waypoints (L-BFGS).
 
-        With the guard on, a quadratic penalty keeps waypoints and segment midpoints outside the
-        discs grown by twice the guard margin (exact geometry); the result is verified afterwards.
+        The grid path is resampled to 8-64 points (about one per lattice spacing); the objective and its
+        analytic gradient are in core.fastrefine. With the guard on, a quadratic penalty keeps waypoints
+        and segment midpoints outside the discs grown by twice the guard margin plus the sag a
+        half-segment can have inside that circle; the caller verifies the result with exact geometry.
         """
-        n = int(np.clip(len(path), 8, 64))
+        n = int(np.clip(len(path) * self.search_stride, 8, 64))
         init = resample_polyline(path, n)
-        x = torch.tensor(init[1:-1], dtype=torch.float64, requires_grad=True)
-        a, b = torch.as_tensor(init[:1]), torch.as_tensor(init[-1:])
-        metric = lambda q: expsym(lat.interpolate(h_half, q))
-        opt = torch.optim.LBFGS([x], lr=1.0, max_iter=self.refine_iters, line_search_fn="strong_wolfe")
-        spring = 1e-3 / n
-        centres = torch.as_tensor(discs[:, :2])
-        radii = torch.as_tensor(discs[:, 2]) + 2 * self.guard_margin + 0.25 * lat.max_edge / 2
+        if prep.cells is None:
+            prep.cells = bilinear_cells(prep.h_half, lat.m)
+        spacing = polyline_length(init) / (n - 1)
+        r = discs[:, 2]
+        radii = r + 2 * self.guard_margin + spacing * spacing / (32.0 * np.maximum(r, 1e-6))
+        obj = PathObjective(prep.h_half, lat.bounds, lat.m, init[0], init[-1], discs[:, :2], radii, cells=prep.cells)
+        return refine_path(obj, init, self.refine_iters)
 
-        def closure():
-            opt.zero_grad()
-            p = torch.cat([a, x, b])
-            seg = p[1:] - p[:-1]
-            loss = polyline_cost(metric, p, samples=2) + spring * (seg * seg).sum() * n
-            if len(centres):
-                q = torch.cat([p, 0.5 * (p[1:] + p[:-1])])
-                d = torch.sqrt(((q[:, None] - centres[None]) ** 2).sum(-1) + 1e-18) - radii[None]
-                loss = loss + 1e3 * torch.relu(-d).pow(2).sum()
-            loss.backward()
-            return loss
 
-        try:
-            opt.step(closure)
-        except RuntimeError:
-            return None
-        out = torch.cat([a, x.detach(), b]).numpy()
-        return out if np.all(np.isfinite(out)) else None
+def _node_to_half(h: np.ndarray, n: int) -> np.ndarray:
+    """Node-lattice field (n*n, C) -> half lattice (m*m, C): midpoints get the mean of their nodes."""
+    m = 2 * n - 1
+    hn = h.reshape(n, n, -1)
+    out = np.empty((m, m, hn.shape[-1]), dtype=h.dtype)
+    out[0::2, 0::2] = hn
+    out[0::2, 1::2] = 0.5 * (hn[:, :-1] + hn[:, 1:])
+    out[1::2, 0::2] = 0.5 * (hn[:-1] + hn[1:])
+    out[1::2, 1::2] = 0.25 * (hn[:-1, :-1] + hn[:-1, 1:] + hn[1:, :-1] + hn[1:, 1:])
+    return out.reshape(m * m, -1)
+
+
+def _edge_costs(lat: _Lattice, gxx: np.ndarray, gxy: np.ndarray, gyy: np.ndarray) -> np.ndarray:
+    """Simpson's rule per edge, (f(a) + 4 f(mid) + f(b)) / 6 with f = sqrt(delta^T G delta), in CSR order.
+
+    G lives on the half lattice (nodes at even indices, midpoints between). Each undirected edge is
+    computed once, on strided views of the lattice, and written to both directions.
+    """
+    n, m = lat.n, lat.m
+    G = [a.reshape(m, m) for a in (gxx, gxy, gyy)]
+    dense = np.zeros((n, n, len(lat.offsets)))
+    for k in lat.positive:
+        dj, di = lat.offsets[k]
+        dx, dy = dj * lat.hx, di * lat.hy
+        cxx, cxy, cyy = dx * dx, 2.0 * dx * dy, dy * dy
+
+        def f(rows, cols):
+            return np.sqrt(G[0][rows, cols] * cxx + G[1][rows, cols] * cxy + G[2][rows, cols] * cyy)
+        i0, i1 = max(0, -di), n - max(0, di)
+        j0, j1 = max(0, -dj), n - max(0, dj)
+        fn = f(slice(0, m, 2), slice(0, m, 2))
+        mid = f(slice(2 * i0 + di, 2 * (i1 - 1) + di + 1, 2), slice(2 * j0 + dj, 2 * (j1 - 1) + dj + 1, 2))
+        c = (fn[i0:i1, j0:j1] + 4.0 * mid + fn[i0 + di:i1 + di, j0 + dj:j1 + dj]) / 6.0
+        dense[i0:i1, j0:j1, k] = c
+        dense[i0 + di:i1 + di, j0 + dj:j1 + dj, lat.mirror[k]] = c
+    return dense.reshape(-1)[lat.valid_flat]
 
 
 def _edge_range(indptr: np.ndarray, nodes: np.ndarray) -> np.ndarray:

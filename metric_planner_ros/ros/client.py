@@ -36,13 +36,15 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _reason(diags: list) -> tuple[str, str]:
+def _reason(diags: list, start) -> tuple[str, str] | None:
+    """Reason and message of the node's diagnostics for our request (matched by start), if seen."""
+    want = conv.format_xy(start)
     for arr in reversed(diags):
         for st in arr.status:
             values = {kv.key: kv.value for kv in st.values}
-            if values.get('source') == 'make_plan':
+            if values.get('source') == 'make_plan' and values.get('start') == want:
                 return values.get('reason', ''), values.get('message', '')
-    return '', ''
+    return None
 
 
 def main(args=None) -> int:
@@ -78,9 +80,9 @@ def main(args=None) -> int:
         reason = message = ''
         if not success:
             wait = time.monotonic() + 1.0
-            while len(diags) == sent and time.monotonic() < wait:
+            while _reason(diags[sent:], opts.start) is None and time.monotonic() < wait:
                 rclpy.spin_once(node, timeout_sec=0.05)
-            reason, message = _reason(diags[sent:])
+            reason, message = _reason(diags[sent:], opts.start) or ('', '')
         length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) > 1 else 0.0
         if opts.json:
             print(json.dumps({'success': success, 'reason': reason, 'message': message,

@@ -315,6 +315,12 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def format_xy(point) -> str:
+    """A point as the 'x, y' text used in diagnostics (lets clients match their request)."""
+    x, y = (float(v) for v in np.asarray(point, dtype=float).reshape(2))
+    return f'{x:.6g}, {y:.6g}'
+
+
 def plan_result_to_diagnostics(result, stamp: Time | None = None, source: str = '',
                                name: str = 'metric_planner: plan',
                                hardware_id: str = 'metric_planner') -> DiagnosticArray:
@@ -328,6 +334,10 @@ def plan_result_to_diagnostics(result, stamp: Time | None = None, source: str = 
               ('source', source), ('collision_free', bool(result.collision_free)),
               ('cost', result.cost), ('cost_grid', result.cost_grid), ('length', result.length),
               ('clearance', result.clearance), ('waypoints', len(np.asarray(result.path).reshape(-1, 2)))]
+    for key in ('start', 'goal'):
+        point = getattr(result, key, None)
+        if point is not None and np.size(point) == 2:
+            values.append((key, format_xy(point)))
     for key, ms in sorted((getattr(result, 'timings', None) or {}).items()):
         values.append((f'time_{key}_ms', float(ms)))
     status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values]

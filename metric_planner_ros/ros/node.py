@@ -69,6 +69,8 @@ class _Rejected:
     length: float = 0.0
     clearance: float = math.nan
     timings: dict = field(default_factory=lambda: {'total': 0.0})
+    start: np.ndarray | None = None
+    goal: np.ndarray | None = None
 
 
 def _descriptor(description: str, type_: int, *, fp_range=None, int_range=None,
@@ -248,10 +250,10 @@ class MetricPlannerNode(Node):
             return self._planner.plan(self._base_scene(discs), start=np.asarray(start, dtype=float),
                                       goal=np.asarray(goal, dtype=float), goal_tolerance=float(tolerance))
         except ValueError as e:   # includes SceneError
-            return _Rejected('INVALID_INPUT', str(e).replace('\n', ' '))
+            return _Rejected('INVALID_INPUT', str(e).replace('\n', ' '), start=start, goal=goal)
         except Exception as e:  # noqa: BLE001 - the node keeps serving whatever the planner does
             self.get_logger().error(f'planner failed: {type(e).__name__}: {e}')
-            return _Rejected('INVALID_INPUT', f'planner error: {type(e).__name__}: {e}')
+            return _Rejected('INVALID_INPUT', f'planner error: {type(e).__name__}: {e}', start=start, goal=goal)
 
     def _report(self, result, source: str) -> None:
         line = conv.plan_summary(result, source)
@@ -295,10 +297,10 @@ class MetricPlannerNode(Node):
         self._publish_plan(result)
         self._publish_field()
 
-    def _reject(self, source: str, reason: str, message: str) -> None:
+    def _reject(self, source: str, reason: str, message: str, start=None, goal=None) -> None:
         """Refuse an input: warn, publish a failed plan, keep the state."""
         self.get_logger().warning(f'{source}: {message}; state unchanged')
-        result = _Rejected(reason, message)
+        result = _Rejected(reason, message, start=start, goal=goal)
         self._report(result, source)
         self._publish_plan(result)
 
@@ -311,7 +313,7 @@ class MetricPlannerNode(Node):
         off_map = ((start is not None and result.reason == 'START_OUTSIDE_MAP')
                    or (goal is not None and result.reason == 'GOAL_OUTSIDE_MAP'))
         if off_map or result.reason == 'INVALID_INPUT':
-            self._reject(source, result.reason, result.message)
+            self._reject(source, result.reason, result.message, new_start, new_goal)
             return
         self._discs, self._start, self._goal = new_discs, new_start, new_goal
         self._report(result, source)
@@ -364,7 +366,8 @@ class MetricPlannerNode(Node):
         except conv.InputError as e:
             with self._lock:
                 self.get_logger().warning(f'make_plan: {e}')
-                self._report(_Rejected('INVALID_INPUT', str(e)), 'make_plan')
+                raw = request.start.pose.position
+                self._report(_Rejected('INVALID_INPUT', str(e), start=np.array([raw.x, raw.y])), 'make_plan')
             response.plan = conv.path_to_msg(np.zeros((0, 2)), frame, self.get_clock().now().to_msg())
             return response
         with self._lock:

@@ -25,7 +25,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: E4
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
@@ -51,6 +51,25 @@ def wait_for(pred, timeout=TIMEOUT, what='condition', interval=0.01):
 
 def diag_values(arr: DiagnosticArray) -> dict:
     return {kv.key: kv.value for kv in arr.status[0].values}
+
+
+def late_join(topics: dict, timeout=TIMEOUT):
+    """A brand-new node subscribing after the fact; returns the first message of each topic."""
+    node = rclpy.create_node('late_joiner')
+    got = {}
+    try:
+        for topic, msg_type in topics.items():
+            node.create_subscription(msg_type, topic, lambda m, t=topic: got.setdefault(t, m), LATCHED)
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        deadline = time.monotonic() + timeout
+        while len(got) < len(topics) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        ex.shutdown()
+    finally:
+        node.destroy_node()
+    assert set(got) == set(topics), f'late joiner received only {sorted(got)}'
+    return got
 
 
 class Harness:
@@ -143,6 +162,8 @@ class Harness:
 
 
 def executable(name: str, module: str) -> list[str]:
-    """The installed console script next to this interpreter, else ``python -m module``."""
-    script = Path(sys.executable).parent / name
-    return [str(script)] if script.is_file() else [sys.executable, '-m', module]
+    """The installed console script of this interpreter's environment, else ``python -m module``."""
+    for script in (Path(sys.executable).parent / name, Path(sys.prefix) / 'lib' / 'metric_planner_ros' / name):
+        if script.is_file() and os.access(script, os.X_OK):
+            return [str(script)]
+    return [sys.executable, '-m', module]

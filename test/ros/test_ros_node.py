@@ -2,18 +2,14 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
-import rclpy
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from nav_msgs.srv import GetPlan
-from rclpy.executors import SingleThreadedExecutor
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ros_harness import LATCHED, TIMEOUT, wait_for
+from ros_harness import late_join, wait_for
 from metric_planner_ros.core.geometry import polyline_clearance
 from metric_planner_ros.ros import conversions as conv
 
@@ -26,25 +22,6 @@ def assert_plan(path, start, goal, discs, margin=0.0):
     np.testing.assert_allclose(path[0], start, atol=1e-9)
     np.testing.assert_allclose(path[-1], goal, atol=1e-9)
     assert polyline_clearance(path, np.asarray(discs, float).reshape(-1, 3)) > margin, 'path collides'
-
-
-def late_join(topics: dict, timeout=TIMEOUT):
-    """A brand-new node subscribing after the fact; returns the first message of each topic."""
-    node = rclpy.create_node('late_joiner')
-    got = {}
-    try:
-        for topic, msg_type in topics.items():
-            node.create_subscription(msg_type, topic, lambda m, t=topic: got.setdefault(t, m), LATCHED)
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        deadline = time.monotonic() + timeout
-        while len(got) < len(topics) and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-        ex.shutdown()
-    finally:
-        node.destroy_node()
-    assert set(got) == set(topics), f'late joiner received only {sorted(got)}'
-    return got
 
 
 def check_field(msg: MarkerArray, n_expected: int, frame='map'):

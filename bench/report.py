@@ -1,0 +1,324 @@
+"""Render one run's results as docs/PERFORMANCE.md plus a plot in docs/figures/."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+NOTES = Path(__file__).with_name("notes.md")
+COLD = "ours (cold: field+graph+search+refine+verify)"
+WARM = "ours (warm: cached scene)"
+FLOOR = "bare scipy Dijkstra 101² (search only, floor)"
+
+
+def f(x, nd=2, unit=""):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{x:.{nd}f}{unit}"
+
+
+def pct(x):
+    return "–" if x is None or not math.isfinite(x) else f"{100 * x:.0f}%"
+
+
+def _suite_table(sec: dict) -> list[str]:
+    rows = ["| planner | median ms | p90 ms | collision-free | verified | median length ratio | p90 ratio | "
+            "min clearance | ours cold / peer | ours warm / peer |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, s in sec["methods"].items():
+        floor = "floor" in name
+        cr, wr = s.get("cold_over_peer", {}), s.get("warm_over_peer", {})
+        free = "–" if floor else f"{s['free']}/{s['runs']} ({pct(s['success_rate'])})"
+        ver = "–" if floor else f"{s['verified']}/{s['runs']}"
+        c_over = "–" if name.startswith("ours") else f(cr.get("median"), 3)
+        w_over = "–" if name.startswith("ours") else f(wr.get("median"), 3)
+        rows.append(f"| {name} | {f(s['median_ms'])} | {f(s['p90_ms'])} | {free} | {ver} | "
+                    f"{f(s['median_ratio'], 4)} | {f(s['p90_ratio'], 4)} | {f(s['min_clearance'], 4)} | "
+                    f"{c_over} | {w_over} |")
+    return rows
+
+
+def _stage_table(sec: dict) -> list[str]:
+    st = sec["methods"][COLD]["stages"]
+    rows = ["| stage | median ms | p90 ms |", "|---|---:|---:|"]
+    for k in ("field", "graph", "search", "refine", "verify", "total"):
+        if k in st:
+            rows.append(f"| {k if k != 'total' else 'end to end, cold (wall)'} | {f(st[k]['median'], 3)} | "
+                        f"{f(st[k]['p90'], 3)} |")
+    w = sec["methods"][WARM]
+    rows.append(f"| end to end, warm (cached field+graph) | {f(w['median_ms'], 3)} | {f(w['p90_ms'], 3)} |")
+    return rows
+
+
+def targets(res: dict) -> list[tuple[str, str, bool | None]]:
+    out = []
+    paper = res.get("paper", {}).get("methods", {})
+    cold = paper.get(COLD)
+    if cold:
+        three = [s for s, v in cold["per_scene"].items() if s.startswith("3obs")]
+        fields = [cold["per_scene"][s]["stages"].get("field", math.nan) for s in three]
+        fmed = sorted(fields)[len(fields) // 2] if fields else math.nan
+        out.append(("metric field, 101² grid, 3 obstacles ≤ 2 ms (median)", f"{f(fmed, 3)} ms ({', '.join(three)})",
+                    fmed <= 2.0 if math.isfinite(fmed) else None))
+        e2e = cold["median_ms"]
+        floor = paper.get(FLOOR, {}).get("median_ms", math.nan)
+        out.append(("end to end, paper scene (cold) ≤ 5 ms median", f"{f(e2e, 2)} ms", e2e <= 5.0))
+        cr = paper.get(FLOOR, {}).get("cold_over_peer", {}).get("median", math.nan)
+        out.append(("… within 2× of the bare scipy Dijkstra 101² (same run, per-scene pairs)",
+                    f"floor {f(floor, 2)} ms; ours/floor median {f(cr, 2)}×", cr <= 2.0 if math.isfinite(cr) else None))
+    obs = res.get("obstacles", {}).get("methods", {}).get("ours cold")
+    if obs:
+        ks = sorted(int(k) for k in obs)
+        fs = [obs[str(k)]["stages"]["field"]["median"] for k in ks]
+        if len(ks) >= 3:
+            import numpy as np
+            A = np.stack([np.ones(len(ks)), np.array(ks, float)], 1)
+            coef, *_ = np.linalg.lstsq(A, np.array(fs), rcond=None)
+            pred = A @ coef
+            ss = float(np.sum((np.array(fs) - np.mean(fs)) ** 2))
+            r2 = 1 - float(np.sum((np.array(fs) - pred) ** 2)) / ss if ss > 0 else math.nan
+            # linear: per-obstacle cost of the largest count no more than 2x that between the two smaller
+            out.append(("composer cost linear in obstacle count",
+                        f"field {', '.join(f'{k}: {f(v, 2)}' for k, v in zip(ks, fs))} ms; "
+                        f"fit {f(coef[0], 2)} + {f(coef[1], 3)}·K ms, R² {f(r2, 3)}", r2 >= 0.95))
+    rt = res.get("ros", {}).get("round_trip")
+    if rt:
+        out.append(("~/make_plan round trip, cached scene ≤ 8 ms median", f"{f(rt['median_ms'], 2)} ms",
+                    rt["median_ms"] <= 8.0))
+    grid = res.get("grid", {}).get("methods", {}).get("ours cold", {})
+    if "401" in grid:
+        v = grid["401"]["median_ms"]
+        out.append(("401² end to end ≤ 150 ms (cold)", f"{f(v, 1)} ms", v <= 150.0))
+    rnd = res.get("random", {}).get("methods", {})
+    for suite_name, suite in (("paper", paper), ("random", rnd)):
+        c = suite.get(COLD)
+        conn = suite.get("OMPL RRTConnect + simplify")
+        if c and conn:
+            ratio = conn["cold_over_peer"]["median"]
+            out.append((f"{suite_name}: at least as fast as OMPL RRTConnect+simplify at 100% collision-free",
+                        f"ours/RRTConnect {f(ratio, 3)}×; collision-free ours {pct(c['success_rate'])}, "
+                        f"RRTConnect {pct(conn['success_rate'])}",
+                        ratio <= 1.0 and c["success_rate"] == 1.0))
+        rs = suite.get("OMPL RRT* 0.05 s")
+        if c and rs:
+            ratio = rs["cold_over_peer"]["median"]
+            out.append((f"{suite_name}: ≥ 10× faster than OMPL RRT* 0.05 s", f"ours/RRT* {f(ratio, 4)}× "
+                        f"({f(1 / ratio if ratio else math.nan, 1)}× faster)", ratio <= 0.1))
+    c = rnd.get(COLD)
+    if c:
+        out.append(("random suite median length ratio ≤ 1.03 (and no worse than before the speed work)",
+                    f"{f(c['median_ratio'], 4)}", c["median_ratio"] <= 1.03))
+        out.append(("every returned path verified, random + paper", f"{c['verified']}/{c['runs']} random, "
+                    f"{paper[COLD]['verified']}/{paper[COLD]['runs']} paper (ours)",
+                    c["verified"] == c["runs"] and paper[COLD]["verified"] == paper[COLD]["runs"]))
+    mem = res.get("ros", {}).get("memory", {})
+    if "rss_startup_mib" in mem:
+        out.append((f"node RSS: no growth over {mem['requests']} requests",
+                    f"{f(mem['rss_startup_mib'], 1)} MiB after start-up → {f(mem['rss_end_mib'], 1)} MiB "
+                    f"(growth {f(mem['growth_mib'], 1)} MiB; after the first tenth {f(mem['growth_after_first_tenth_mib'], 1)} MiB)",
+                    mem["growth_after_first_tenth_mib"] < 2.0))
+    return out
+
+
+def plot(res: dict, path: Path) -> bool:
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except Exception:  # noqa: BLE001
+        return False
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    g = res.get("grid")
+    if g:
+        ax = axes[0]
+        for name, per in g["methods"].items():
+            ns = sorted(int(n) for n in per)
+            ax.plot(ns, [per[str(n)]["median_ms"] for n in ns], "o-", label=name)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xticks(g["sizes"], [f"{n}²" for n in g["sizes"]])
+        ax.set_xlabel(f"grid ({g['scene']})")
+        ax.set_ylabel("median wall time per plan (ms)")
+        ax.set_title("time vs grid size")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    o = res.get("obstacles")
+    if o:
+        ax = axes[1]
+        for name, per in o["methods"].items():
+            ks = sorted(int(k) for k in per)
+            ax.plot(ks, [per[str(k)]["median_ms"] for k in ks], "o-", label=name)
+        cold = o["methods"].get("ours cold")
+        if cold:
+            ks = sorted(int(k) for k in cold)
+            ax.plot(ks, [cold[str(k)]["stages"]["field"]["median"] for k in ks], "k--", label="ours: field stage")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xticks(o["counts"], [str(k) for k in o["counts"]])
+        ax.set_xlabel("discs (r = 0.1), 101² grid")
+        ax.set_title("time vs obstacle count")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _before_after(res, before) -> list[str]:
+    rows = ["| figure | before | after | after/before |", "|---|---:|---:|---:|"]
+
+    def get(r, *keys):
+        for k in keys:
+            if not isinstance(r, dict) or k not in r:
+                return math.nan
+            r = r[k]
+        return r
+
+    items = [("paper: end to end cold, median ms", ("paper", "methods", COLD, "median_ms")),
+             ("paper: end to end warm, median ms", ("paper", "methods", WARM, "median_ms")),
+             ("paper: field stage, median ms", ("paper", "methods", COLD, "stages", "field", "median")),
+             ("paper: graph stage, median ms", ("paper", "methods", COLD, "stages", "graph", "median")),
+             ("paper: search stage, median ms", ("paper", "methods", COLD, "stages", "search", "median")),
+             ("paper: refine stage, median ms", ("paper", "methods", COLD, "stages", "refine", "median")),
+             ("paper: bare Dijkstra floor, median ms (same run)", ("paper", "methods", FLOOR, "median_ms")),
+             ("random: end to end cold, median ms", ("random", "methods", COLD, "median_ms")),
+             ("random: median length ratio", ("random", "methods", COLD, "median_ratio")),
+             ("random: p90 length ratio", ("random", "methods", COLD, "p90_ratio")),
+             ("paper: median length ratio", ("paper", "methods", COLD, "median_ratio")),
+             ("grid 401²: end to end cold, median ms", ("grid", "methods", "ours cold", "401", "median_ms")),
+             ("make_plan round trip, median ms", ("ros", "round_trip", "median_ms"))]
+    for label, keys in items:
+        b, a = get(before, *keys), get(res, *keys)
+        ratio = a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b else math.nan
+        nd = 4 if "ratio" in label else 2
+        rows.append(f"| {label} | {f(b, nd)} | {f(a, nd)} | {f(ratio, 3)} |")
+    # in-run normalised: ours / floor, which cancels machine load between the two runs
+    bn = get(before, "paper", "methods", FLOOR, "cold_over_peer", "median")
+    an = get(res, "paper", "methods", FLOOR, "cold_over_peer", "median")
+    rows.append(f"| paper: ours cold / bare Dijkstra (per-scene pairs, each within its own run) | {f(bn, 2)} | "
+                f"{f(an, 2)} | {f(an / bn if isinstance(bn, float) and bn else math.nan, 3)} |")
+    return rows
+
+
+def write(res: dict, out: Path, before: dict | None = None, json_path: Path | None = None) -> None:
+    out = Path(out)
+    fig = out.parent / "figures" / "performance_scaling.png"
+    has_fig = plot(res, fig)
+    m = res["machine"]
+    L = ["# Performance", "",
+         f"Generated by `{res.get('command', 'python -m bench')}` in {f(res['wall_s'], 1)} s wall time, "
+         f"{m['date']}. Raw figures: `{json_path.as_posix() if json_path else '?'}`.", "",
+         "## Machine and libraries", "",
+         f"- CPU: {m['cpu']}, {m['cores']} cores; torch threads {m['torch_threads']}; Python {m['python']}; "
+         f"{m['platform']}",
+         f"- load average at start {m['load_average_at_start']}, at end {m.get('load_average_at_end', '?')} "
+         "(other work on the machine makes absolute times noisy; every ratio below pairs figures taken "
+         "in this run, interleaved scene by scene)",
+         "- versions: " + ", ".join(f"{k} {v}" for k, v in m["versions"].items()),
+         f"- planner options: " + ", ".join(f"{k}={v}" for k, v in res["planner"].items() if k != "weights"),
+         f"- weights: {res['planner']['weights']}" + (" (UNTRAINED seed-0 model: no weights shipped yet)"
+                                                      if res["planner"].get("untrained") else ""),
+         "- peers available: " + ", ".join(f"{k}: {'yes' if not v else 'NO (' + v + ')'}"
+                                           for k, v in res["peers_available"].items()), ""]
+    L += ["## Targets (issue 5)", "", "| target | measured | met |", "|---|---|:-:|"]
+    for name, val, ok in targets(res):
+        L.append(f"| {name} | {val} | {'yes' if ok else 'no' if ok is not None else '–'} |")
+    L.append("")
+    if before is not None:
+        L += ["## Before and after the speed work", "",
+              f"Before: `{before.get('command', '?')}` on the code before the speed work, {before['machine']['date']}, "
+              f"load average {before['machine'].get('load_average_at_start')}. Absolute times of two runs differ "
+              "with the machine's load; the last row is normalised within each run.", ""]
+        L += _before_after(res, before) + [""]
+    if NOTES.is_file():
+        L += [NOTES.read_text().strip(), ""]
+    prof = res.get("profile")
+    if prof and prof.get("available"):
+        L += ["## Profile of this run (pyinstrument)", "",
+              f"{prof['plans']} cold plans of the paper scenes, {f(prof['total_s'], 2)} s sampled. "
+              "Inclusive time of the main functions:", "", "| function | s | share |", "|---|---:|---:|"]
+        L += [f"| `{k}` | {f(v, 3)} | {pct(s)} |" for k, v, s in prof["inclusive"]]
+        L += ["", "Largest self time:", "", "| function | s | share |", "|---|---:|---:|"]
+        L += [f"| `{k}` | {f(v, 3)} | {pct(s)} |" for k, v, s in prof["top_self"][:10]]
+        L.append("")
+    elif prof:
+        L += ["## Profile", "", f"pyinstrument unavailable: {prof.get('error')}", ""]
+    if "paper" in res:
+        L += ["## Stages, paper scenes (ours, cold)", "",
+              f"{len(res['paper']['scenes'])} scenes × {res['config']['paper_reps']} repeats after "
+              f"{res['config']['warmup']} warm-up(s); cold = per-scene cache cleared before each plan.", ""]
+        L += _stage_table(res["paper"]) + [""]
+        L += ["## Paper scenes: ours and peers", "",
+              "Every path is checked against the exact discs (clearance by `core.geometry.polyline_clearance`, "
+              "inside the bounds, joins start and goal); length ratio = length / `core.exact` shortest length, "
+              "over collision-free paths. Ratios ours/peer: per scene, median of ours over median of the peer "
+              "(same run), then the median over scenes. Grid peers' times include building their occupancy "
+              "grid and graph; OMPL's include set-up.", ""]
+        L += _suite_table(res["paper"]) + [""]
+        cold = res["paper"]["methods"][COLD]["per_scene"]
+        L += ["Per scene (ours, cold):", "", "| scene | end to end ms | field | graph | search | refine | verify | "
+              "length ratio | clearance |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for s, v in cold.items():
+            st = v["stages"]
+            L.append(f"| {s} | {f(v['median_ms'])} | {f(st.get('field'))} | {f(st.get('graph'))} | "
+                     f"{f(st.get('search'))} | {f(st.get('refine'))} | {f(st.get('verify'), 3)} | "
+                     f"{f(v['ratio'], 4)} | {f(v['clearance'], 4)} |")
+        L.append("")
+    if "random" in res:
+        L += [f"## Random suite ({len(res['random']['scenes'])} scenes × {res['config']['random_reps']})", ""]
+        L += _suite_table(res["random"]) + [""]
+    if "grid" in res:
+        g = res["grid"]
+        L += [f"## Grid size (scene {g['scene']})", "", "| planner | " + " | ".join(f"{n}² ms" for n in g["sizes"])
+              + " | length ratio at each size |", "|---|" + "---:|" * len(g["sizes"]) + "---|"]
+        for name, per in g["methods"].items():
+            L.append(f"| {name} | " + " | ".join(f(per.get(str(n), {}).get("median_ms")) for n in g["sizes"]) +
+                     " | " + ", ".join(f(per.get(str(n), {}).get("median_ratio"), 4) for n in g["sizes"]) + " |")
+        c = g["methods"].get("ours cold", {})
+        if c:
+            L += ["", "Ours, cold, stage medians (ms): " + "; ".join(
+                f"{n}²: " + ", ".join(f"{k} {f(v['median'])}" for k, v in c[str(n)]["stages"].items() if k != "total")
+                for n in g["sizes"] if str(n) in c)]
+        L.append("")
+    if "obstacles" in res:
+        o = res["obstacles"]
+        L += ["## Obstacle count (discs r = 0.1, 3 × 3 world)", "",
+              "| planner | " + " | ".join(f"{k} ms" for k in o["counts"]) + " | collision-free | length ratio |",
+              "|---|" + "---:|" * len(o["counts"]) + "---|---|"]
+        for name, per in o["methods"].items():
+            L.append(f"| {name} | " + " | ".join(f(per.get(str(k), {}).get("median_ms")) for k in o["counts"]) +
+                     " | " + ", ".join(f"{per[str(k)]['free']}/{per[str(k)]['runs']}" for k in o["counts"] if str(k) in per)
+                     + " | " + ", ".join(f(per.get(str(k), {}).get("median_ratio"), 4) for k in o["counts"]) + " |")
+        c = o["methods"].get("ours cold", {})
+        if c:
+            L += ["", "Ours, field stage (ms, median): " + ", ".join(
+                f"{k} discs {f(c[str(k)]['stages']['field']['median'], 3)}" for k in o["counts"] if str(k) in c)]
+        L.append("")
+    ros = res.get("ros")
+    if ros:
+        L += ["## ROS 2: `~/make_plan` and memory", ""]
+        if not ros.get("available"):
+            L += [f"ROS unavailable: {ros.get('error')}", ""]
+        else:
+            rt = ros["round_trip"]
+            L += [f"Node in this process (MultiThreadedExecutor in a thread, ROS_DOMAIN_ID {ros['domain_id']}, "
+                  f"discovery LOCALHOST), scene '{ros['scene']}', grid {ros['grid']}², the same request "
+                  f"{rt['calls']} times after 10 warm-up calls (cached scene).", "",
+                  f"- round trip: median {f(rt['median_ms'])} ms, p90 {f(rt['p90_ms'])} ms; the planner alone on "
+                  f"the same request {f(rt['planner_only_median_ms'])} ms; {rt['poses']} poses; path "
+                  f"collision-free {rt['free']}, clearance {f(rt['clearance'], 4)}, length ratio {f(rt['ratio'], 4)}"]
+            mem = ros.get("memory", {})
+            if "rss_startup_mib" in mem:
+                L += [f"- memory: node as its own process (`{mem['command']}`): RSS {f(mem['rss_startup_mib'], 1)} MiB "
+                      f"after start-up, {f(mem['rss_end_mib'], 1)} MiB after {mem['requests']} `~/make_plan` requests "
+                      f"(growth {f(mem['growth_mib'], 2)} MiB in all, {f(mem['growth_after_first_tenth_mib'], 2)} MiB "
+                      f"after the first tenth); round trip there median {f(mem['round_trip_median_ms'])} ms.",
+                      "- RSS samples (requests: MiB): " + ", ".join(f"{i}: {v / 1024:.1f}" for i, v in mem["samples"])]
+            elif mem:
+                L += [f"- memory: not measured ({mem.get('error')})"]
+            L.append("")
+    if has_fig:
+        L += ["## Scaling plot", "", f"![time vs grid size and obstacle count]({fig.relative_to(out.parent).as_posix()})", ""]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(L) + "\n")

@@ -1,0 +1,678 @@
+"""Training of the metric network on the paper's single training scene (section Training).
+
+Two named recipes, each a :class:`TrainConfig`:
+
+* ``paper``   the recipe of the paper taken literally: 24 A* positives (diverse through perturbed
+  costs and via-points, no clearance margin), 48 penetrating negatives from random search, 101
+  waypoints, white noise 0.05 redrawn each epoch, loss mean L+ / (mean L- + 0.1) + 0.01 gate
+  balance, Adam 3e-3, clip 10, 3 x 200 epochs staircase curriculum, Encoder and Router body
+  frozen from stage 2.  The only addition is the H bound the core always applies.
+* ``default`` our recipe: the same data budget, optimiser and curriculum, with the fixes of
+  docs/TRAINING.md (smooth perturbations projected out of the discs, a log-ratio loss with a
+  target, direct supervision of the barrier and of a near-identity metric away from obstacles).
+
+``train(cfg)`` is deterministic for a given seed on CPU. ``metric-planner train`` is the CLI.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import heapq
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .checkpoint import save_checkpoint
+from .cost import polyline_cost
+from .geometry import polyline_clearance, polyline_length, resample_polyline, segments_clearance
+from .lie import expsym
+from .model import MetricNet, ModelConfig
+from .scene import Scene, default_scene
+
+RECIPES = ("paper", "default")
+
+
+# ---------------------------------------------------------------------------- configuration
+@dataclass
+class TrainConfig:
+    """Every knob of a training run; ``recipe_config(name)`` gives the two named recipes."""
+
+    recipe: str = "paper"
+    seed: int = 0
+    epochs_per_stage: int = 200
+    stages: int = 3
+    lr: float = 3e-3
+    grad_clip: float = 10.0
+    freeze_from_stage: int = 2          # Encoder + Router body frozen from this stage on (0 = never)
+    # data
+    n_pos: int = 24
+    n_neg: int = 48
+    waypoints: int = 101
+    astar_grid: int = 81                # A* lattice (nodes per side) over the scene bounds
+    pos_margin: float = 0.0             # clearance the A* positives keep from every rim
+    pos_max_ratio: float = 1.6          # reject positives longer than this x the shortest A* path
+    neg_min_depth: float = 0.0          # negatives must penetrate deeper than this
+    # noise, redrawn every epoch, on the interior waypoints
+    noise: float = 0.05
+    noise_kind: str = "white"           # "white" (iid per waypoint) or "smooth" (low-frequency modes)
+    noise_modes: int = 4                # smooth: sine modes sin(k pi t), k = 1..modes
+    noise_negatives: bool = True
+    project: bool = False               # push noisy positive waypoints out of the discs
+    project_margin: float = 0.01        # ... to this distance outside the rim
+    # loss
+    loss: str = "ratio"                 # "ratio" (paper) or "logratio"
+    eps: float = 0.1                    # ratio: mean L+ / (mean L- + eps)
+    gate_balance: float = 0.01          # weight of sum_i (g_i - mean g)^2
+    sep_target: float = 1e4             # logratio: no reward beyond mean L-/len > sep_target
+    pos_weight: float = 1.0             # logratio: weight of mean (log L+/len)^2
+    # direct supervision of H (0 = off)
+    barrier_weight: float = 0.0         # inside the discs: n^T H n >= inner_target for rho <= inner_frac r
+    inner_frac: float = 0.85
+    inner_target: float = 18.0
+    rim_target: float = 2.0             # n^T H n >= rim_target for rho in [inner_frac r, r]
+    tangent_min: float = 0.0            # t^T H t >= tangent_min inside the discs
+    free_weight: float = 0.0            # |H|_F <= free_tol beyond r + free_margin from every disc
+    free_margin: float = 0.1
+    free_tol: float = 0.05
+    neg_eig_tol: float = 0.05           # lambda_min(H) >= -neg_eig_tol at every supervision point
+    n_sup: int = 2048                   # supervision points per epoch
+    # model
+    model: dict = field(default_factory=dict)   # ModelConfig overrides (ablations)
+    # misc
+    deterministic: bool = True
+    threads: int = 0                    # torch threads (0 = leave as is)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown training config keys: {sorted(unknown)}")
+        return cls(**d)
+
+    def total_epochs(self) -> int:
+        return self.stages * self.epochs_per_stage
+
+
+def recipe_config(name: str, **overrides) -> TrainConfig:
+    """The named recipe (``paper`` or ``default``) with optional field overrides."""
+    if name == "paper":
+        cfg = TrainConfig(recipe="paper")
+    elif name == "default":
+        cfg = TrainConfig(
+            recipe="default",
+            pos_margin=0.02, neg_min_depth=0.05,
+            noise_kind="smooth", project=True, project_margin=0.01,
+            loss="logratio", sep_target=1e4, pos_weight=1.0,
+            barrier_weight=1.0, free_weight=1.0,
+        )
+    else:
+        raise ValueError(f"unknown recipe {name!r}; known: {', '.join(RECIPES)}")
+    return replace(cfg, **overrides) if overrides else cfg
+
+
+# ---------------------------------------------------------------------------- data: A* positives
+def _grid_edges(scene: Scene, n: int, margin: float):
+    """Lattice nodes and 16-neighbour edges whose segment keeps ``margin`` from every disc."""
+    xmin, xmax, ymin, ymax = scene.bounds
+    xs, ys = np.linspace(xmin, xmax, n), np.linspace(ymin, ymax, n)
+    gx, gy = np.meshgrid(xs, ys, indexing="xy")
+    nodes = np.stack([gx.ravel(), gy.ravel()], -1)
+    offs = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1),
+            (1, 2), (2, 1), (-1, 2), (-2, 1), (1, -2), (2, -1), (-1, -2), (-2, -1)]
+    ii, jj = np.divmod(np.arange(n * n), n)
+    src, dst = [], []
+    for dj, di in offs:
+        ti, tj = ii + di, jj + dj
+        ok = (ti >= 0) & (ti < n) & (tj >= 0) & (tj < n)
+        src.append(np.flatnonzero(ok))
+        dst.append((ti * n + tj)[ok])
+    src, dst = np.concatenate(src), np.concatenate(dst)
+    free = segments_clearance(nodes[src], nodes[dst], scene.obstacles) > margin
+    return nodes, src[free], dst[free]
+
+
+def _astar(nodes, adj, weight, s: int, t: int) -> list[int] | None:
+    """A* with the Euclidean heuristic (admissible: every edge costs >= its length)."""
+    goal = nodes[t]
+    h = lambda k: math.hypot(nodes[k, 0] - goal[0], nodes[k, 1] - goal[1])
+    best = {s: 0.0}
+    prev = {s: -1}
+    heap = [(h(s), 0.0, s)]
+    closed = set()
+    while heap:
+        _, g, k = heapq.heappop(heap)
+        if k in closed:
+            continue
+        if k == t:
+            out = [k]
+            while prev[out[-1]] >= 0:
+                out.append(prev[out[-1]])
+            return out[::-1]
+        closed.add(k)
+        for m, w in zip(*adj[k]):
+            ng = g + w * weight(k, m)
+            if ng < best.get(m, math.inf):
+                best[m] = ng
+                prev[m] = k
+                heapq.heappush(heap, (ng + h(m), ng, m))
+    return None
+
+
+def _nearest_free_node(nodes, src, p) -> int:
+    has_edge = np.zeros(len(nodes), bool)
+    has_edge[src] = True
+    cand = np.flatnonzero(has_edge)
+    return int(cand[np.argmin(np.hypot(*(nodes[cand] - p).T))])
+
+
+def positive_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> np.ndarray:
+    """``cfg.n_pos`` collision-free start-goal paths (n_pos, waypoints, 2) from A* with diversity.
+
+    Diversity: every path is the A* optimum under its own randomly perturbed cost field
+    (multiplicative Gaussian bumps); every second path is routed through a random free via-point.
+    Paths are resampled to ``waypoints`` points by arc length and must keep clearance
+    > pos_margin (or > 0 when the margin is 0) and be at most pos_max_ratio x the shortest one.
+    """
+    nodes, src, dst = _grid_edges(scene, cfg.astar_grid, cfg.pos_margin)
+    order = np.argsort(src, kind="stable")
+    src, dst = src[order], dst[order]
+    w = np.hypot(*(nodes[dst] - nodes[src]).T)
+    bounds = np.searchsorted(src, np.arange(len(nodes) + 1))
+    adj = [(dst[bounds[k]:bounds[k + 1]], w[bounds[k]:bounds[k + 1]]) for k in range(len(nodes))]
+    s = _nearest_free_node(nodes, src, scene.start)
+    t = _nearest_free_node(nodes, src, scene.goal)
+    shortest = _astar(nodes, adj, lambda a, b: 1.0, s, t)
+    base_len = polyline_length(np.vstack([scene.start, nodes[shortest], scene.goal]))
+    xmin, xmax, ymin, ymax = scene.bounds
+    need = max(cfg.pos_margin, 0.0)
+    out, tries = [], 0
+    while len(out) < cfg.n_pos:
+        tries += 1
+        if tries > 50 * cfg.n_pos:
+            raise RuntimeError(f"could only sample {len(out)} of {cfg.n_pos} positive paths")
+        nb = int(rng.integers(2, 7))
+        centres = rng.uniform([xmin, ymin], [xmax, ymax], (nb, 2))
+        amps = rng.uniform(0.5, 3.0, nb)
+        widths = rng.uniform(0.2, 0.6, nb)
+
+        def field_at(p):
+            d2 = ((p[None] - centres) ** 2).sum(-1)
+            return 1.0 + float(np.sum(amps * np.exp(-d2 / (2 * widths ** 2))))
+
+        cache = {}
+
+        def weight(a, b):
+            for k in (a, b):
+                if k not in cache:
+                    cache[k] = field_at(nodes[k])
+            return 0.5 * (cache[a] + cache[b])
+
+        if len(out) % 2 == 1:  # via-point
+            while True:
+                v = rng.uniform([-1.2, -1.2], [1.2, 1.2])
+                if segments_clearance(v[None], v[None], scene.obstacles)[0] > need + 0.05:
+                    break
+            vnode = _nearest_free_node(nodes, src, v)
+            a = _astar(nodes, adj, weight, s, vnode)
+            b = _astar(nodes, adj, weight, vnode, t)
+            chain = None if a is None or b is None else a + b[1:]
+        else:
+            chain = _astar(nodes, adj, weight, s, t)
+        if chain is None:
+            continue
+        poly = np.vstack([scene.start, nodes[chain], scene.goal])
+        if polyline_length(poly) > cfg.pos_max_ratio * base_len:
+            continue
+        path = resample_polyline(poly, cfg.waypoints)
+        if polyline_clearance(path, scene.obstacles) <= max(0.5 * cfg.pos_margin, 0.0):
+            continue
+        if any(np.mean(np.hypot(*(path - q).T)) < 0.01 for q in out):
+            continue  # a duplicate of an earlier path
+        out.append(path)
+    return np.stack(out)
+
+
+def negative_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> np.ndarray:
+    """``cfg.n_neg`` start-goal paths that penetrate a disc (random search over via-points).
+
+    Each candidate is a polyline start -> 1..3 random via-points -> goal (a via-point is drawn
+    inside a random disc with probability 1/2, else uniformly in [-1.2, 1.2]^2), resampled to
+    ``waypoints``; kept when its clearance is < -neg_min_depth (penetrating).
+    """
+    out = []
+    obs = scene.obstacles
+    tries = 0
+    while len(out) < cfg.n_neg:
+        tries += 1
+        if tries > 200 * cfg.n_neg:
+            raise RuntimeError(f"could only sample {len(out)} of {cfg.n_neg} negative paths")
+        k = int(rng.integers(1, 4))
+        vias = []
+        for _ in range(k):
+            if len(obs) and rng.random() < 0.5:
+                x, y, r = obs[int(rng.integers(len(obs)))]
+                rho, ang = r * math.sqrt(rng.random()), rng.uniform(0, 2 * math.pi)
+                vias.append([x + rho * math.cos(ang), y + rho * math.sin(ang)])
+            else:
+                vias.append(rng.uniform(-1.2, 1.2, 2).tolist())
+        poly = np.vstack([scene.start, np.array(vias), scene.goal])
+        path = resample_polyline(poly, cfg.waypoints)
+        if polyline_clearance(path, obs) < -cfg.neg_min_depth:
+            out.append(path)
+    return np.stack(out)
+
+
+# ---------------------------------------------------------------------------- noise
+def perturb(paths: np.ndarray, rng: np.random.Generator, cfg: TrainConfig) -> np.ndarray:
+    """Additive noise on the interior waypoints (endpoints fixed), redrawn at every call."""
+    b, n, _ = paths.shape
+    if cfg.noise <= 0:
+        return paths.copy()
+    if cfg.noise_kind == "white":
+        d = rng.normal(0.0, cfg.noise, (b, n, 2))
+    elif cfg.noise_kind == "smooth":
+        t = np.linspace(0.0, 1.0, n)
+        k = np.arange(1, cfg.noise_modes + 1)
+        basis = np.sin(np.pi * k[:, None] * t[None])                 # (K, n), zero at the ends
+        w = 1.0 / k
+        w = w * math.sqrt(2.0 / np.sum(w * w))                        # RMS displacement = noise
+        coef = rng.normal(0.0, cfg.noise, (b, len(k), 2)) * w[None, :, None]
+        d = np.einsum("bkc,kn->bnc", coef, basis)
+    else:
+        raise ValueError(f"noise_kind must be 'white' or 'smooth', got {cfg.noise_kind!r}")
+    d[:, 0] = 0.0
+    d[:, -1] = 0.0
+    return paths + d
+
+
+def project_out(paths: np.ndarray, discs: np.ndarray, margin: float) -> np.ndarray:
+    """Move waypoints that lie within ``margin`` of a rim (or inside) radially to r + margin."""
+    p = paths.copy()
+    for x, y, r in discs:
+        v = p - np.array([x, y])
+        rho = np.hypot(v[..., 0], v[..., 1])
+        bad = rho < r + margin
+        if np.any(bad):
+            scale = (r + margin) / np.maximum(rho[bad], 1e-9)
+            p[bad] = np.array([x, y]) + v[bad] * scale[:, None]
+    return p
+
+
+# ---------------------------------------------------------------------------- supervision points
+def supervision_points(scene: Scene, rng: np.random.Generator, cfg: TrainConfig):
+    """Points for the direct H supervision: (pts (P,2), normal (P,2), kind (P,) int).
+
+    kind 0: inside a disc with rho <= inner_frac r; 1: rim band [inner_frac r, r];
+    2: free space (beyond r + free_margin of every disc), half in annuli round the discs,
+    half uniform in the bounds.
+    """
+    obs = scene.obstacles
+    n = cfg.n_sup
+    pts, nrm, kind = [], [], []
+    if len(obs):
+        per = max(1, n // (4 * len(obs)))
+        for x, y, r in obs:
+            for k, (lo, hi) in enumerate([(0.0, cfg.inner_frac * r), (cfg.inner_frac * r, r)]):
+                rho = np.sqrt(rng.uniform(lo * lo, hi * hi, per))
+                ang = rng.uniform(0, 2 * math.pi, per)
+                u = np.stack([np.cos(ang), np.sin(ang)], -1)
+                pts.append(np.array([x, y]) + rho[:, None] * u)
+                nrm.append(u)
+                kind.append(np.full(per, k))
+            rho = rng.uniform(r + cfg.free_margin, r + cfg.free_margin + 0.3, per)
+            ang = rng.uniform(0, 2 * math.pi, per)
+            u = np.stack([np.cos(ang), np.sin(ang)], -1)
+            pts.append(np.array([x, y]) + rho[:, None] * u)
+            nrm.append(u)
+            kind.append(np.full(per, 2))
+    xmin, xmax, ymin, ymax = scene.bounds
+    q = rng.uniform([xmin, ymin], [xmax, ymax], (n // 4 if len(obs) else n, 2))
+    pts.append(q)
+    nrm.append(np.tile([1.0, 0.0], (len(q), 1)))
+    kind.append(np.full(len(q), 2))
+    pts, nrm, kind = np.concatenate(pts), np.concatenate(nrm), np.concatenate(kind)
+    if len(obs):
+        dist = np.min(np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1])
+                      - obs[None, :, 2], 1)
+        keep = (kind != 2) | (dist >= cfg.free_margin)
+        # rim/inner points that fall inside another disc keep their own disc's normal (harmless)
+        pts, nrm, kind = pts[keep], nrm[keep], kind[keep]
+    return pts, nrm, kind
+
+
+# ---------------------------------------------------------------------------- loss
+def gate_balance(params: dict[str, torch.Tensor]) -> torch.Tensor:
+    """sum_i (g_i - mean g)^2 over the 9 slots, g_i = the slot's gate averaged over keypoints."""
+    g = params["gate"].mean(0)
+    return ((g - g.mean()) ** 2).sum()
+
+
+def _h_terms(h: torch.Tensor, nrm: torch.Tensor):
+    """Rayleigh quotients n^T H n, t^T H t, lambda_min(H) and |H|_F for H as (P,3) components."""
+    a, b, c = h.unbind(-1)
+    nx, ny = nrm.unbind(-1)
+    hnn = a * nx * nx + 2 * b * nx * ny + c * ny * ny
+    htt = a * ny * ny - 2 * b * nx * ny + c * nx * nx
+    m, dd = 0.5 * (a + c), 0.5 * (a - c)
+    lmin = m - torch.sqrt(dd * dd + b * b + 1e-12)
+    fro = torch.sqrt(a * a + 2 * b * b + c * c + 1e-12)
+    return hnn, htt, lmin, fro
+
+
+class Objective:
+    """Evaluates the loss of one epoch in ONE batched model call (all path midpoints + supervision)."""
+
+    def __init__(self, model: MetricNet, scene: Scene, cfg: TrainConfig):
+        self.model, self.scene, self.cfg = model, scene, cfg
+        self.obs = torch.tensor(np.asarray(scene.obstacles), dtype=torch.float64)
+        self.goal = torch.tensor(np.asarray(scene.goal), dtype=torch.float64)
+
+    def __call__(self, pos: np.ndarray, neg: np.ndarray, sup=None) -> tuple[torch.Tensor, dict[str, float]]:
+        cfg = self.cfg
+        paths = torch.tensor(np.concatenate([pos, neg]), dtype=torch.float64)
+        params = self.model.slot_params(self.obs, self.goal)
+        extra = None if sup is None else torch.tensor(sup[0], dtype=torch.float64)
+        store = {}
+
+        def metric_fn(q):
+            pts = q if extra is None else torch.cat([q, extra])
+            h = self.model.lie_field(self.obs, self.goal, pts, params)
+            if extra is not None:
+                store["h"] = h[len(q):]
+                h = h[:len(q)]
+            return expsym(h)
+
+        cost = polyline_cost(metric_fn, paths)
+        seglen = torch.sqrt(((paths[:, 1:] - paths[:, :-1]) ** 2).sum(-1) + 1e-12).sum(1)
+        lp, ln = cost[:len(pos)], cost[len(pos):]
+        ep, en = seglen[:len(pos)], seglen[len(pos):]
+        bal = gate_balance(params)
+        info = {"L_pos": float(lp.detach().mean()), "L_neg": float(ln.detach().mean())}
+        if cfg.loss == "ratio":
+            main = lp.mean() / (ln.mean() + cfg.eps)
+        elif cfg.loss == "logratio":
+            pos_term = (torch.log(lp / ep) ** 2).mean()
+            sep = torch.log(ln.mean() / en.mean())
+            neg_term = torch.relu(math.log(cfg.sep_target) - sep)
+            main = cfg.pos_weight * pos_term + neg_term / math.log(cfg.sep_target)
+            info.update(pos_term=float(pos_term.detach()), neg_term=float(neg_term.detach()))
+        else:
+            raise ValueError(f"loss must be 'ratio' or 'logratio', got {cfg.loss!r}")
+        loss = main + cfg.gate_balance * bal
+        info["gate_bal"] = float(bal.detach())
+        if "h" in store:
+            nrm = torch.tensor(sup[1], dtype=torch.float64)
+            kind = torch.tensor(sup[2])
+            hnn, htt, lmin, fro = _h_terms(store["h"], nrm)
+            inner, rim, free = kind == 0, kind == 1, kind == 2
+            hi_t = torch.where(inner, torch.full_like(hnn, cfg.inner_target), torch.full_like(hnn, cfg.rim_target))
+            inside = inner | rim
+            bar = (torch.relu(hi_t - hnn)[inside] / cfg.inner_target) ** 2
+            bar = bar + (torch.relu(cfg.tangent_min - htt)[inside] / max(cfg.tangent_min, 1.0)) ** 2
+            free_pen = (torch.relu(fro - cfg.free_tol)[free]) ** 2
+            negeig = (torch.relu(-cfg.neg_eig_tol - lmin)) ** 2
+            b_term = bar.mean() if bool(inside.any()) else torch.zeros(())
+            f_term = free_pen.mean() if bool(free.any()) else torch.zeros(())
+            loss = loss + cfg.barrier_weight * b_term + cfg.free_weight * (f_term + negeig.mean())
+            info.update(barrier=float(b_term.detach()), free=float(f_term.detach()), negeig=float(negeig.detach().mean()))
+        info["loss"] = float(loss.detach())
+        return loss, info
+
+
+# ---------------------------------------------------------------------------- diagnostics
+def penetrating_fraction(paths: np.ndarray, discs: np.ndarray) -> float:
+    """Fraction of paths (B,N,2) whose polyline enters a disc."""
+    return float(np.mean([polyline_clearance(p, discs) < 0 for p in paths])) if len(discs) else 0.0
+
+
+def barrier_diagnostics(model: MetricNet, scene: Scene, n_angles: int = 72, threshold: float = 1.0) -> dict:
+    """Where the learned barrier sits: per disc, the outermost rho/r (over rays) with n^T H n >= threshold.
+
+    Also the metric away from obstacles (median |H|_F beyond r + 0.1 of every disc) and the
+    largest |H|_F reached (the bound is h_max).
+    """
+    obs = torch.tensor(np.asarray(scene.obstacles), dtype=torch.float64)
+    goal = torch.tensor(np.asarray(scene.goal), dtype=torch.float64)
+    model = model.double()
+    rho = np.linspace(0.0, 2.0, 401)
+    ang = np.linspace(0, 2 * math.pi, n_angles, endpoint=False)
+    out = {"threshold": threshold, "discs": []}
+    with torch.no_grad():
+        params = model.slot_params(obs, goal)
+        for x, y, r in scene.obstacles:
+            u = np.stack([np.cos(ang), np.sin(ang)], -1)                      # (A,2)
+            pts = np.array([x, y])[None, None] + r * rho[None, :, None] * u[:, None]  # (A,R,2)
+            h = model.lie_field(obs, goal, torch.as_tensor(pts.reshape(-1, 2)), params)
+            nrm = torch.as_tensor(np.repeat(u[:, None], len(rho), 1).reshape(-1, 2))
+            hnn = _h_terms(h, nrm)[0].numpy().reshape(len(ang), len(rho))
+            edge = []
+            start = int(np.searchsorted(rho, 0.5))
+            for row in hnn:   # first rho >= 0.5 r (outwards) where n^T H n falls below the threshold
+                below = np.flatnonzero(row[start:] < threshold)
+                edge.append(float(rho[start + below[0]]) if len(below) else float(rho[-1]))
+            out["discs"].append({"centre": [float(x), float(y)], "r": float(r),
+                                 "edge_mean": float(np.mean(edge)), "edge_median": float(np.median(edge)), "edge_min": float(np.min(edge)),
+                                 "edge_max": float(np.max(edge)),
+                                 "hnn_at_rim": float(np.median(hnn[:, 200])),
+                                 "hnn_at_0.9r": float(np.median(hnn[:, 180]))})
+        xmin, xmax, ymin, ymax = scene.bounds
+        g = np.stack(np.meshgrid(np.linspace(xmin, xmax, 61), np.linspace(ymin, ymax, 61)), -1).reshape(-1, 2)
+        if len(scene.obstacles):
+            d = np.min(np.hypot(g[:, None, 0] - scene.obstacles[None, :, 0], g[:, None, 1] - scene.obstacles[None, :, 1])
+                       - scene.obstacles[None, :, 2], 1)
+        else:
+            d = np.full(len(g), np.inf)
+        h = model.lie_field(obs, goal, torch.as_tensor(g), params)
+        fro = _h_terms(h, torch.zeros_like(h[:, :2]))[3].numpy()
+        out["free_median_H"] = float(np.median(fro[d > 0.1]))
+        out["free_max_H"] = float(np.max(fro[d > 0.1]))
+        out["max_H"] = float(np.max(fro))
+        eff = (params["gate"] * params["amplitude"] * params["sign"].abs()).numpy()
+        out["max_effective_amplitude"] = float(eff.max())
+    return out
+
+
+# ---------------------------------------------------------------------------- training loop
+def _progress_enabled(flag: bool | None) -> bool:
+    if flag is not None:
+        return flag
+    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+        return False
+    return sys.stderr.isatty()
+
+
+@dataclass
+class TrainResult:
+    model: MetricNet
+    history: list[dict[str, Any]]
+    meta: dict[str, Any]
+
+
+def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = None) -> TrainResult:
+    """Train a fresh model under ``cfg`` on ``scene`` (default: the paper's training scene)."""
+    t0 = time.perf_counter()
+    scene = scene or default_scene()
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    prev_det = torch.are_deterministic_algorithms_enabled()
+    if cfg.deterministic:
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        torch.manual_seed(cfg.seed)
+        rng = np.random.default_rng(cfg.seed)
+        # float64: with |eigenvalues of H| up to h_max = 20, G's condition number reaches e^40 and
+        # the quadratic form d^T G d loses all precision (even its sign) in float32.
+        model = MetricNet(ModelConfig.from_dict({**ModelConfig().to_dict(), **cfg.model})).double()
+        model.train()
+        pos = positive_paths(scene, rng, cfg)
+        neg = negative_paths(scene, rng, cfg)
+        t_data = time.perf_counter() - t0
+        objective = Objective(model, scene, cfg)
+        use_sup = cfg.barrier_weight > 0 or cfg.free_weight > 0
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        history: list[dict[str, Any]] = []
+        total = cfg.total_epochs()
+        bar = None
+        if _progress_enabled(progress):
+            from tqdm import tqdm
+            bar = tqdm(total=total, desc=f"train[{cfg.recipe} s{cfg.seed}]", unit="ep", dynamic_ncols=True)
+        epoch = 0
+        for stage in range(1, cfg.stages + 1):
+            model.set_stage(stage)
+            if cfg.freeze_from_stage and stage >= cfg.freeze_from_stage:
+                for p in list(model.encoder.parameters()) + list(model.router.body.parameters()):
+                    p.requires_grad_(False)
+            for _ in range(cfg.epochs_per_stage):
+                epoch += 1
+                p_noisy = perturb(pos, rng, cfg)
+                pen_raw = penetrating_fraction(p_noisy, scene.obstacles)
+                if cfg.project:
+                    p_noisy = project_out(p_noisy, scene.obstacles, cfg.project_margin)
+                n_noisy = perturb(neg, rng, cfg) if cfg.noise_negatives else neg
+                sup = supervision_points(scene, rng, cfg) if use_sup else None
+                loss, info = objective(p_noisy, n_noisy, sup)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                gnorm = torch.nn.utils.clip_grad_norm_([p for p in model.parameters() if p.requires_grad],
+                                                       cfg.grad_clip)
+                opt.step()
+                row = {"epoch": epoch, "stage": stage, **info, "grad_norm": float(gnorm),
+                       "pos_penetrating": pen_raw,
+                       "pos_penetrating_used": penetrating_fraction(p_noisy, scene.obstacles) if cfg.project
+                       else pen_raw}
+                history.append(row)
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix_str(f"stage {stage} ep {epoch} loss {info['loss']:.4g} "
+                                        f"L+ {info['L_pos']:.3g} L- {info['L_neg']:.3g}")
+        if bar is not None:
+            bar.close()
+        for p in model.parameters():
+            p.requires_grad_(True)
+        model.eval()
+        wall = time.perf_counter() - t0
+        last = history[-1] if history else {}
+        diag = barrier_diagnostics(model, scene)
+        meta = {
+            "diagnostics": diag,
+            "recipe": cfg.recipe, "seed": cfg.seed, "epochs": total, "epochs_per_stage": cfg.epochs_per_stage,
+            "final": {k: last[k] for k in last if k not in ("epoch", "stage")},
+            "wall_time_s": round(wall, 2), "data_time_s": round(t_data, 2),
+            "torch_version": torch.__version__, "threads": torch.get_num_threads(),
+            "train_config": cfg.to_dict(), "scene": scene.to_dict(),
+        }
+        return TrainResult(model, history, meta)
+    finally:
+        if cfg.deterministic:
+            torch.use_deterministic_algorithms(prev_det)
+
+
+def write_history(history: list[dict[str, Any]], path: str | Path) -> Path:
+    """Loss history as CSV (one row per epoch; columns = union of the logged keys)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    keys: list[str] = []
+    for row in history:
+        for k in row:
+            if k not in keys:
+                keys.append(k)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for row in history:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    return path
+
+
+def read_history(path: str | Path) -> list[dict[str, float]]:
+    with Path(path).open() as f:
+        return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
+
+
+def plain(obj):
+    """``obj`` as plain JSON types (numpy scalars/arrays converted), as the weights-only loader requires."""
+    def conv(o):
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, np.generic):
+            return o.item()
+        raise TypeError(f"not JSON-able: {type(o).__name__}")
+    return json.loads(json.dumps(obj, default=conv))
+
+
+def run(cfg: TrainConfig, out: str | Path, progress: bool | None = None) -> TrainResult:
+    """Train and write ``out`` (checkpoint) and ``out`` with suffix .csv (loss history)."""
+    res = train(cfg, progress=progress)
+    res.meta = plain(res.meta)
+    out = Path(out)
+    save_checkpoint(res.model, out, res.meta)
+    write_history(res.history, out.with_suffix(".csv"))
+    return res
+
+
+# ---------------------------------------------------------------------------- CLI
+ABLATIONS = {"none": {}, "no_frame": {"frame_heads": False}, "topk6": {"gating": "topk", "top_k": 6}}
+
+
+def config_from_args(args) -> TrainConfig:
+    overrides: dict[str, Any] = {}
+    if args.config:
+        import yaml
+        data = yaml.safe_load(Path(args.config).read_text()) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f"{args.config}: expected a mapping of TrainConfig fields")
+        overrides.update(data)
+    recipe = overrides.pop("recipe", None) or args.recipe
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.epochs_per_stage is not None:
+        overrides["epochs_per_stage"] = args.epochs_per_stage
+    if args.ablation and args.ablation != "none":
+        overrides["model"] = {**overrides.get("model", {}), **ABLATIONS[args.ablation]}
+    known = {f.name for f in fields(TrainConfig)}
+    bad = set(overrides) - known
+    if bad:
+        raise ValueError(f"unknown training config keys: {sorted(bad)}")
+    return recipe_config(recipe, **overrides)
+
+
+def cmd_train(args) -> int:
+    try:
+        cfg = config_from_args(args)
+    except (ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    progress = False if args.no_progress else None
+    res = run(cfg, out, progress=progress)
+    f = res.meta["final"]
+    print(f"{cfg.recipe} seed {cfg.seed}: {res.meta['epochs']} epochs in {res.meta['wall_time_s']:.1f} s "
+          f"(data {res.meta['data_time_s']:.1f} s, {res.meta['threads']} threads); final loss {f.get('loss'):.4g} "
+          f"L+ {f.get('L_pos'):.4g} L- {f.get('L_neg'):.4g}")
+    print(f"wrote {out} and {out.with_suffix('.csv')}")
+    return 0
+
+
+def add_cli(subparsers) -> None:
+    p = subparsers.add_parser("train", help="train the metric network on the training scene")
+    p.add_argument("--out", default="metric_planner.pt", help="checkpoint path (loss history: same name, .csv)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--recipe", choices=RECIPES, default="default")
+    p.add_argument("--config", default=None, help="YAML mapping of TrainConfig fields overriding the recipe")
+    p.add_argument("--epochs-per-stage", type=int, default=None)
+    p.add_argument("--ablation", choices=sorted(ABLATIONS), default="none",
+                   help="no_frame: frame heads frozen at identity; topk6: sparse top-6 gating")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
