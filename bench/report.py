@@ -65,21 +65,16 @@ def targets(res: dict) -> list[tuple[str, str, bool | None]]:
         cr = paper.get(FLOOR, {}).get("cold_over_peer", {}).get("median", math.nan)
         out.append(("… within 2× of the bare scipy Dijkstra 101² (same run, per-scene pairs)",
                     f"floor {f(floor, 2)} ms; ours/floor median {f(cr, 2)}×", cr <= 2.0 if math.isfinite(cr) else None))
-    obs = res.get("obstacles", {}).get("methods", {}).get("ours cold")
-    if obs:
-        ks = sorted(int(k) for k in obs)
-        fs = [obs[str(k)]["stages"]["field"]["median"] for k in ks]
-        if len(ks) >= 3:
-            import numpy as np
-            A = np.stack([np.ones(len(ks)), np.array(ks, float)], 1)
-            coef, *_ = np.linalg.lstsq(A, np.array(fs), rcond=None)
-            pred = A @ coef
-            ss = float(np.sum((np.array(fs) - np.mean(fs)) ** 2))
-            r2 = 1 - float(np.sum((np.array(fs) - pred) ** 2)) / ss if ss > 0 else math.nan
-            # linear: per-obstacle cost of the largest count no more than 2x that between the two smaller
-            out.append(("composer cost linear in obstacle count",
-                        f"field {', '.join(f'{k}: {f(v, 2)}' for k, v in zip(ks, fs))} ms; "
-                        f"fit {f(coef[0], 2)} + {f(coef[1], 3)}·K ms, R² {f(r2, 3)}", r2 >= 0.95))
+    comp = res.get("obstacles", {}).get("composer", {})
+    if len(comp) >= 2 and all(comp.values()):
+        ks = sorted(int(k) for k in comp)
+        ex = [comp[str(k)]["exact"] for k in ks]
+        kp = [comp[str(k)]["keypoints"] for k in ks]
+        # growth exponent between the two largest counts: 1 = linear in keypoints
+        expo = math.log(ex[-1] / ex[-2]) / math.log(kp[-1] / kp[-2])
+        out.append(("composer cost linear in obstacle count (exact composer, 101², 1 thread)",
+                    ", ".join(f"{k} discs {f(v, 2)} ms ({f(v / q, 3)} ms/keypoint)" for k, v, q in zip(ks, ex, kp))
+                    + f"; growth exponent {kp[-2]}→{kp[-1]} keypoints {f(expo, 2)}", expo <= 1.1))
     rt = res.get("ros", {}).get("round_trip")
     if rt:
         out.append(("~/make_plan round trip, cached scene ≤ 8 ms median", f"{f(rt['median_ms'], 2)} ms",
@@ -151,6 +146,10 @@ def plot(res: dict, path: Path) -> bool:
         if cold:
             ks = sorted(int(k) for k in cold)
             ax.plot(ks, [cold[str(k)]["stages"]["field"]["median"] for k in ks], "k--", label="ours: field stage")
+        comp = o.get("composer", {})
+        if comp and all(comp.values()):
+            ks = sorted(int(k) for k in comp)
+            ax.plot(ks, [comp[str(k)]["exact"] for k in ks], "k:", label="ours: composer, exact, 1 thread")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xticks(o["counts"], [str(k) for k in o["counts"]])
@@ -294,6 +293,12 @@ def write(res: dict, out: Path, before: dict | None = None, json_path: Path | No
         if c:
             L += ["", "Ours, field stage (ms, median): " + ", ".join(
                 f"{k} discs {f(c[str(k)]['stages']['field']['median'], 3)}" for k in o["counts"] if str(k) in c)]
+        comp = o.get("composer", {})
+        if comp and all(comp.values()):
+            L += ["", "The Composer alone on the 101² lattice, float32, one thread (median ms): exact "
+                  + ", ".join(f"{k} discs {f(comp[str(k)]['exact'], 2)}" for k in o["counts"] if str(k) in comp)
+                  + "; with the planner's kernel cut-off " + ", ".join(
+                      f"{k} discs {f(comp[str(k)]['cutoff'], 2)}" for k in o["counts"] if str(k) in comp)]
         L.append("")
     ros = res.get("ros")
     if ros:
@@ -307,7 +312,12 @@ def write(res: dict, out: Path, before: dict | None = None, json_path: Path | No
                   f"{rt['calls']} times after 10 warm-up calls (cached scene).", "",
                   f"- round trip: median {f(rt['median_ms'])} ms, p90 {f(rt['p90_ms'])} ms; the planner alone on "
                   f"the same request {f(rt['planner_only_median_ms'])} ms; {rt['poses']} poses; path "
-                  f"collision-free {rt['free']}, clearance {f(rt['clearance'], 4)}, length ratio {f(rt['ratio'], 4)}"]
+                  f"collision-free {rt['free']}, clearance {f(rt['clearance'], 4)}, length ratio {f(rt['ratio'], 4)}",
+                  f"- a different start on every request (50 free starts in turn, same map and goal, so the scene "
+                  f"stays cached): median {f(rt.get('moving_start_median_ms'))} ms, p90 "
+                  f"{f(rt.get('moving_start_p90_ms'))} ms; {rt.get('moving_start_free')}/{rt.get('moving_start_calls')} "
+                  "paths collision-free against the exact discs",
+                  f"- the node's logger was set to WARN for the run (it logs every plan at INFO)"]
             mem = ros.get("memory", {})
             if "rss_startup_mib" in mem:
                 L += [f"- memory: node as its own process (`{mem['command']}`): RSS {f(mem['rss_startup_mib'], 1)} MiB "

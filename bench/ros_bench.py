@@ -81,6 +81,7 @@ def run(cfg, log=print) -> dict:
     domain = _isolate()
     try:
         import rclpy
+        import rclpy.logging
         from rclpy.parameter import Parameter
         from metric_planner_ros.core import default_scene
         from metric_planner_ros.ros import conversions as conv
@@ -88,10 +89,12 @@ def run(cfg, log=print) -> dict:
     except Exception as e:  # noqa: BLE001 - no ROS: reported, not hidden
         return {"available": False, "error": f"{type(e).__name__}: {e}"}
     scene = default_scene()
-    out = {"available": True, "domain_id": domain, "scene": scene.name, "grid": cfg.grid}
+    out = {"available": True, "domain_id": domain, "scene": scene.name, "grid": cfg.grid, "log_level": "WARN"}
     rclpy.init()
     try:
         node = MetricPlannerNode(parameter_overrides=[Parameter("grid_size", value=cfg.grid)])
+        # every plan is logged at INFO; keep the bench's console readable (WARN and above only)
+        node.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)
         client = _Client(rclpy)
         client.add(node)
         client.wait_ready()
@@ -106,6 +109,20 @@ def run(cfg, log=print) -> dict:
         path = conv.path_from_msg(resp.plan)
         from .measure import verify
         chk = verify(scene, path)
+        # a moving robot: the same map and goal (cached scene), a different start on every request
+        rng = np.random.default_rng(0)
+        starts = []
+        while len(starts) < 50:
+            p = rng.uniform(-1.4, 1.4, 2)
+            if np.all(np.hypot(*(scene.obstacles[:, :2] - p).T) > scene.obstacles[:, 2] + 0.05) \
+                    and np.hypot(*(p - scene.goal)) > 0.3:
+                starts.append(p)
+        moving, moving_ok = [], 0
+        for i in range(cfg.ros_calls):
+            st = starts[i % len(starts)]
+            resp, ms = client.call(client.request(st, scene.goal))
+            moving.append(ms)
+            moving_ok += verify(scene.with_(start=st), conv.path_from_msg(resp.plan)).free
         # the same request answered by the planner directly, in this process, same cache state
         direct = []
         for _ in range(cfg.ros_calls):
@@ -114,7 +131,9 @@ def run(cfg, log=print) -> dict:
             direct.append((time.perf_counter() - t0) * 1e3)
         out["round_trip"] = {"calls": len(times), "median_ms": median(times), "p90_ms": p90(times),
                              "planner_only_median_ms": median(direct), "poses": int(np.median(lens)),
-                             "free": chk.free, "clearance": chk.clearance, "ratio": chk.ratio}
+                             "free": chk.free, "clearance": chk.clearance, "ratio": chk.ratio,
+                             "moving_start_median_ms": median(moving), "moving_start_p90_ms": p90(moving),
+                             "moving_start_free": int(moving_ok), "moving_start_calls": len(moving)}
         log(f"    make_plan round trip median {median(times):.2f} ms (planner alone {median(direct):.2f} ms)")
         client.close()
         node.destroy_node()

@@ -193,9 +193,38 @@ def section_obstacles(cfg, avail, log) -> dict:
         raw = run_suite([scene], methods, cfg.scaling_reps, cfg.warmup, reps_of=lambda nm, r: r, log=None)
         for name, per_scene in raw.items():
             out["methods"].setdefault(name, {})[str(k)] = summarise(per_scene)
+        out.setdefault("composer", {})[str(k)] = composer_times(ours.planner, scene, cfg.scaling_reps * 4)
         log(f"    {k} discs: ours cold {out['methods']['ours cold'][str(k)]['median_ms']:.1f} ms, field "
             f"{out['methods']['ours cold'][str(k)]['stages']['field']['median']:.2f} ms")
     return out
+
+
+def composer_times(planner, scene, reps: int) -> dict:
+    """The Composer alone on the 101² lattice (float32, one thread): exact, and with the planner's cut-off."""
+    from metric_planner_ros.core import planner as core_planner
+    from metric_planner_ros.core.fastfield import compose_tables, lattice_tiles
+    if not getattr(planner, "_fast", False):
+        return {}
+    tab = planner._tables(scene, scene.goal)
+    xs = np.linspace(scene.bounds[0], scene.bounds[1], 101)
+    ys = np.linspace(scene.bounds[2], scene.bounds[3], 101)
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.stack([gx.ravel(), gy.ravel()], -1)
+    perm, ranges = lattice_tiles(101, 32 if tab.K <= 8 else 16)
+    tiled = pts[perm]
+    res = {}
+    for name, fn in (("exact", lambda: compose_tables(tab, pts, np.float32, threads=1)),
+                     ("cutoff", lambda: compose_tables(tab, tiled, np.float32, threads=1, ranges=ranges,
+                                                       cutoff=core_planner.FIELD_CUTOFF))):
+        fn()
+        ts = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            fn()
+            ts.append((time.perf_counter() - t0) * 1e3)
+        res[name] = median(ts)
+    res["keypoints"] = tab.K
+    return res
 
 
 def section_profile(cfg, log) -> dict:
@@ -213,37 +242,40 @@ def section_profile(cfg, log) -> dict:
         for s in scenes:
             ours.cold(s)
     prof.stop()
-    # self time per function, from the frame tree
+    # self time per function and inclusive time of the planner's main functions, from the frame tree
     sess = prof.last_session
     root = sess.root_frame()
     total = root.time if root else 0.0
     selft: dict[str, float] = {}
     stage_time: dict[str, float] = {}
+    names = {"_prepare", "_refine", "dijkstra", "_exact_cost", "path_cost", "compose_tables", "compose_lie",
+             "lie_field", "slot_params", "_tables", "_edge_costs", "_guarded", "expsym_np", "expsym", "lbfgs",
+             "value_grad", "_entry_node", "polyline_clearance", "csr_matrix", "minimize", "step"}
 
-    def walk(frame):
-        key = f"{frame.function} ({Path(frame.file_path or '?').name}:{frame.line_no})"
-        child = sum(c.time for c in frame.children)
-        selft[key] = selft.get(key, 0.0) + frame.time - child
+    def key(frame):
+        return f"{frame.function} ({Path(frame.file_path or '?').name}:{frame.line_no})"
+
+    def walk(frame, parent, open_names):
+        if frame.function == "[self]" or frame.identifier.startswith("[self]"):
+            if parent is not None:
+                selft[key(parent)] = selft.get(key(parent), 0.0) + frame.time
+            return
+        own = frame.time - sum(c.time for c in frame.children)
+        selft[key(frame)] = selft.get(key(frame), 0.0) + max(own, 0.0)
+        if frame.function in names and frame.function not in open_names:
+            stage_time[frame.function] = stage_time.get(frame.function, 0.0) + frame.time
+            open_names = open_names | {frame.function}
         for c in frame.children:
-            walk(c)
+            walk(c, frame, open_names)
     if root is not None:
-        walk(root)
-
-        def find(frame, names):   # inclusive time of the planner's stage functions
-            if frame.function in names:
-                stage_time[frame.function] = stage_time.get(frame.function, 0.0) + frame.time
-                return
-            for c in frame.children:
-                find(c, names)
-        find(root, {"_prepare", "_refine", "dijkstra", "path_cost", "lie_field", "compose_lie", "_guarded",
-                    "_entry_node", "polyline_clearance", "compose_lie_fast", "field_numpy", "refine_numpy",
-                    "_search", "metric_field"})
+        walk(root, None, frozenset())
     top = sorted(selft.items(), key=lambda kv: -kv[1])[:15]
     text = prof.output_text(unicode=False, color=False, show_all=False)
     return {"available": True, "total_s": total, "plans": 3 * len(scenes),
             "top_self": [(k, v, v / total if total else math.nan) for k, v in top],
             "inclusive": sorted(([k, v, v / total if total else math.nan] for k, v in stage_time.items()),
                                 key=lambda r: -r[1]),
+            "per_plan_ms": {k: 1e3 * v / (3 * len(scenes)) for k, v in stage_time.items()},
             "tree": text[:12000]}
 
 

@@ -123,11 +123,11 @@ def fig_geodesics(planner, out: Path) -> Path:
                 _draw_ellipses(ax, planner, s)
             _draw_discs(ax, s, alpha=0.6 if row == 0 else 0.25)
             if len(ex):
-                ax.plot(ex[:, 0], ex[:, 1], "--", color="k", lw=1.0, label="exact shortest", zorder=5)
+                ax.plot(ex[:, 0], ex[:, 1], ":", color="k", lw=1.2, label="exact shortest", zorder=5)
             if len(pm.path):
                 ax.plot(pm.path[:, 0], pm.path[:, 1], "-", color="#e07b00", lw=2.0, label="metric only", zorder=5)
             if len(pg.path):
-                ax.plot(pg.path[:, 0], pg.path[:, 1], "-", color="#1a9850", lw=1.2, label="guarded", zorder=5)
+                ax.plot(pg.path[:, 0], pg.path[:, 1], "--", color="#1f4e9c", lw=1.4, label="guarded", zorder=5)
             _frame(ax, s, title if row == 0 else title + " over the metric ellipses")
             if row == 0 and col == 0:
                 ax.legend(fontsize=8, loc="upper left")
@@ -184,7 +184,7 @@ def fig_frame_params(model, out: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(13, 4), constrained_layout=True)
     for k, lab in enumerate(labels):
         axes[0].bar(x + (k - (len(labels) - 1) / 2) * w, dth[k], w, label=lab)
-        axes[1].bar(x + (k - (len(labels) - 1) / 2) * w, ds[k], w, label=lab)
+        axes[1].bar(x + (k - (len(labels) - 1) / 2) * w, ds[k] - 1.0, w, bottom=1.0, label=lab)
     gens = ("iso", "aniso", "shear")
     for ax, t in zip(axes, ("per-slot angular offset Δθ_i (rad)", "per-slot range modulator Δs_i")):
         ax.set_xticks(x)
@@ -272,13 +272,15 @@ def fig_corridor(planner, out: Path) -> Path:
     guard0 = planner.guard
     for ax, s in zip(axes.ravel(), scenes):
         _draw_discs(ax, s, alpha=0.6)
-        for guard, col, lw in ((False, "#e07b00", 2.0), (True, "#1a9850", 1.2)):
+        tolls = []
+        for guard, col, lw, ls in ((False, "#e07b00", 2.2, "-"), (True, "#1f4e9c", 1.4, "--")):
             planner.configure(guard=guard)
             r = planner.plan(s)
             if len(r.path):
-                ax.plot(r.path[:, 0], r.path[:, 1], color=col, lw=lw,
+                ax.plot(r.path[:, 0], r.path[:, 1], color=col, lw=lw, ls=ls,
                         label="metric only" if not guard else "guarded")
-        _frame(ax, s, s.name.replace("_", " gap "))
+                tolls.append(r.cost / r.length)
+        _frame(ax, s, s.name.replace("_", " gap ") + (f"  (cost/length {tolls[0]:.2f})" if tolls else ""))
         ax.set_xlim(-1.1, 1.1)
         ax.set_ylim(-1.1, 1.1)
     axes[0, 0].legend(fontsize=8)

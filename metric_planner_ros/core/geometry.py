@@ -21,8 +21,12 @@ def segments_clearance(a: np.ndarray, b: np.ndarray, discs: np.ndarray) -> np.nd
     """Per segment (E,), the exact minimum over discs of (distance to centre - radius); +inf if no discs."""
     a = np.asarray(a, float).reshape(-1, 2)
     b = np.asarray(b, float).reshape(-1, 2)
+    discs = np.asarray(discs, float).reshape(-1, 3)
     out = np.full(len(a), math.inf)
-    for x, y, r in np.asarray(discs, float).reshape(-1, 3):
+    if len(discs) and len(a) * len(discs) <= 1 << 18:   # all pairs at once (same formula, same minimum)
+        d = segment_point_distance(a[:, None], b[:, None], discs[None, :, :2]) - discs[None, :, 2]
+        return np.minimum(out, d.min(1))
+    for x, y, r in discs:
         np.minimum(out, segment_point_distance(a, b, np.array([x, y])) - r, out=out)
     return out
 

@@ -25,8 +25,9 @@ from scipy.sparse.csgraph import dijkstra
 
 from .checkpoint import SHIPPED, load_checkpoint
 from .cost import path_cost, polyline_cost
-from .fastfield import SlotTables, bound_sym_np, compose_tables, expsym_np, is_plain_metricnet
-from .fastrefine import PathObjective, bilinear_cells, refine_path
+from .fastfield import (NumpyParams, SlotTables, bound_sym_np, compose_tables, expsym_np, is_plain_metricnet,
+                        lattice_tiles)
+from .fastrefine import PathObjective, refine_path
 from .geometry import inflate, polyline_clearance, polyline_length, resample_polyline, segment_point_distance, segments_clearance
 from .lie import expsym
 from .model import MetricNet, ModelConfig
@@ -34,6 +35,9 @@ from .scene import Scene, inside_bounds, occupied_by
 
 REASONS = ("START_OUTSIDE_MAP", "GOAL_OUTSIDE_MAP", "START_OCCUPIED", "GOAL_OCCUPIED", "NO_VALID_PATH",
            "PATH_IN_COLLISION", "INVALID_INPUT")
+
+FIELD_CUTOFF = 1e-9   # lattice field: kernel terms provably below this on a whole tile are skipped (fastfield)
+EXACT_CUTOFF = 1e-15  # exact (float64) path costs: the same, far below float64 rounding of H
 
 OFFSETS_8 = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
 OFFSETS_16 = OFFSETS_8 + [(1, 2), (2, 1), (-1, 2), (-2, 1), (1, -2), (2, -1), (-1, -2), (-2, -1)]
@@ -103,6 +107,14 @@ class _Lattice:
         self.valid_flat = np.flatnonzero(valid.ravel())
         self.mirror = [self.offsets.index((-dj, -di)) for dj, di in self.offsets]
         self.positive = [k for k, (dj, di) in enumerate(self.offsets) if (di, dj) > (0, 0)]
+        self._tiles: dict = {}
+
+    def tiles(self, half: bool, side: int):
+        """Tile order of the half lattice (half=True) or of the nodes: (permutation, ranges), cached."""
+        key = (half, side)
+        if key not in self._tiles:
+            self._tiles[key] = lattice_tiles(self.m if half else self.n, side)
+        return self._tiles[key]
 
     def node_to_half(self, h: torch.Tensor) -> torch.Tensor:
         """Node-lattice field (n*n, C) -> half lattice (m*m, C): midpoints get the mean of their nodes."""
@@ -150,7 +162,6 @@ class _Prepared:
     def __init__(self, h_half, graph: csr_matrix, t_field: float, t_graph: float, tables=None):
         self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
         self.tables = tables          # fastfield.SlotTables of the scene (stock MetricNet), else None
-        self.cells = None             # bilinear cells of h_half for refinement (made on first use)
         self.trees: dict[int, tuple] = {}   # goal node -> (dist, pred) of Dijkstra from the goal
 
 
@@ -169,10 +180,17 @@ class MetricPlanner:
         self._model32 = copy.deepcopy(self.model).float()
         self.meta = dict(meta or {})
         self.grid_size, self.neighbourhood, self.guard, self.guard_margin = 101, 16, True, 0.002
-        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 20, 0.01, 8
+        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 10, 0.01, 8
         self.field_resolution = "node"
         self.search_stride = 2        # search graph on every 2nd lattice node; edge midpoints on the lattice
         self._fast = is_plain_metricnet(self.model)   # numpy composer applies (else the model's lie_field)
+        self._np_params = None                        # numpy Encoder+Router, used when it matches torch
+        if self._fast:
+            try:
+                npp = NumpyParams(self.model)
+                self._np_params = npp if npp.check(self.model) else None
+            except (TypeError, AttributeError, KeyError, ValueError):
+                self._np_params = None
         self._lattices: dict[tuple, _Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
         self.configure(**options)
@@ -251,13 +269,18 @@ class MetricPlanner:
 
     def _tables(self, scene: Scene, goal) -> SlotTables:
         """Per-(keypoint, slot) constants of the stock composer for this scene (float64 model)."""
-        obs, g = self._tensors(scene, goal)
-        with torch.no_grad():
-            params = self.model.slot_params(obs, g)
-            mask = self.model.gate_mask(params)
-        keypoints = np.concatenate([np.asarray(scene.obstacles, float)[:, :2].reshape(-1, 2), g.numpy()[None]], 0)
-        radii = np.concatenate([np.asarray(scene.obstacles, float)[:, 2].reshape(-1), [1.0]])
-        return SlotTables(params, keypoints, radii, g.numpy(), mask)
+        obstacles = np.asarray(scene.obstacles, float).reshape(-1, 3)
+        goal = np.asarray(scene.goal if goal is None else goal, float).reshape(2)
+        if self._np_params is not None:
+            params, mask = self._np_params(obstacles, goal)
+        else:
+            obs, g = self._tensors(scene, goal)
+            with torch.no_grad():
+                params = self.model.slot_params(obs, g)
+                mask = self.model.gate_mask(params)
+        keypoints = np.concatenate([obstacles[:, :2], goal[None]], 0)
+        radii = np.concatenate([obstacles[:, 2], [1.0]])
+        return SlotTables(params, keypoints, radii, goal, mask)
 
     def _exact_cost(self, prep: "_Prepared", metric, path: np.ndarray) -> float:
         """Eq. (path_cost) of a polyline under the exact (float64) network metric, sub-steps <= cost_step."""
@@ -272,7 +295,13 @@ class MetricPlanner:
         frac = ((np.arange(int(k.sum())) - np.repeat(starts, k)) + 0.5) / k[idx]
         q = path[:-1][idx] + frac[:, None] * seg[idx]
         d = seg[idx] / k[idx][:, None]
-        h = bound_sym_np(compose_tables(prep.tables, q, np.float64), self.model.cfg.h_max)
+        # consecutive samples along the path form compact blocks; terms below 1e-15 on a whole block are
+        # skipped (H changes by < 2e-14 per keypoint: exact in float64 for every practical purpose)
+        many = prep.tables.K > 8
+        step = 64 if many else len(q)
+        ranges = [(i, min(i + step, len(q))) for i in range(0, len(q), step)]
+        h = bound_sym_np(compose_tables(prep.tables, q, np.float64, ranges=ranges,
+                                        cutoff=EXACT_CUTOFF if many else 0.0, threads=1), self.model.cfg.h_max)
         gxx, gxy, gyy = expsym_np(h)
         return float(np.sqrt(gxx * d[:, 0] ** 2 + 2.0 * gxy * d[:, 0] * d[:, 1] + gyy * d[:, 1] ** 2 + 1e-300).sum())
 
@@ -312,7 +341,10 @@ class MetricPlanner:
         tables = None
         if self._fast:
             tables = self._tables(scene, goal)
-            h = bound_sym_np(compose_tables(tables, pts, np.float32), self.model.cfg.h_max).astype(np.float64)
+            perm, ranges = lat.tiles(half, 32 if tables.K <= 8 else 16)
+            h = np.empty((len(pts), 3))
+            h[perm] = compose_tables(tables, pts[perm], np.float32, ranges=ranges, cutoff=FIELD_CUTOFF)
+            h = bound_sym_np(h, self.model.cfg.h_max)
         else:
             obs, g = self._tensors(scene, goal)
             with torch.no_grad():
@@ -503,12 +535,10 @@ class MetricPlanner:
         """
         n = int(np.clip(len(path) * self.search_stride, 8, 64))
         init = resample_polyline(path, n)
-        if prep.cells is None:
-            prep.cells = bilinear_cells(prep.h_half, lat.m)
         spacing = polyline_length(init) / (n - 1)
         r = discs[:, 2]
         radii = r + 2 * self.guard_margin + spacing * spacing / (32.0 * np.maximum(r, 1e-6))
-        obj = PathObjective(prep.h_half, lat.bounds, lat.m, init[0], init[-1], discs[:, :2], radii, cells=prep.cells)
+        obj = PathObjective(prep.h_half, lat.bounds, lat.m, init[0], init[-1], discs[:, :2], radii)
         return refine_path(obj, init, self.refine_iters)
 
 

@@ -438,7 +438,7 @@ def penetrating_fraction(paths: np.ndarray, discs: np.ndarray) -> float:
 
 
 def barrier_diagnostics(model: MetricNet, scene: Scene, n_angles: int = 72, threshold: float = 1.0) -> dict:
-    """Where the learned barrier sits: per disc, the outermost rho/r (over rays) with n^T H n >= threshold.
+    """Where the learned barrier sits: per disc and ray, the rho/r where n^T H n drops to threshold above its far level.
 
     Also the metric away from obstacles (median |H|_F beyond r + 0.1 of every disc) and the
     largest |H|_F reached (the bound is h_max).
@@ -459,8 +459,11 @@ def barrier_diagnostics(model: MetricNet, scene: Scene, n_angles: int = 72, thre
             hnn = _h_terms(h, nrm)[0].numpy().reshape(len(ang), len(rho))
             edge = []
             start = int(np.searchsorted(rho, 0.5))
-            for row in hnn:   # first rho >= 0.5 r (outwards) where n^T H n falls below the threshold
-                below = np.flatnonzero(row[start:] < threshold)
+            far = rho >= 1.5
+            for row in hnn:
+                # first rho >= 0.5 r (outwards) where n^T H n falls below (its level at 1.5-2 r) + threshold:
+                # relative, because a metric may be shifted as a whole (the ratio loss is scale-free)
+                below = np.flatnonzero(row[start:] < np.median(row[far]) + threshold)
                 edge.append(float(rho[start + below[0]]) if len(below) else float(rho[-1]))
             out["discs"].append({"centre": [float(x), float(y)], "r": float(r),
                                  "edge_mean": float(np.mean(edge)), "edge_median": float(np.median(edge)), "edge_min": float(np.min(edge)),
@@ -554,9 +557,9 @@ def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = 
                        else pen_raw}
                 history.append(row)
                 if bar is not None:
-                    bar.update(1)
                     bar.set_postfix_str(f"stage {stage} ep {epoch} loss {info['loss']:.4g} "
-                                        f"L+ {info['L_pos']:.3g} L- {info['L_neg']:.3g}")
+                                        f"L+ {info['L_pos']:.3g} L- {info['L_neg']:.3g}", refresh=False)
+                    bar.update(1)
         if bar is not None:
             bar.close()
         for p in model.parameters():
@@ -668,7 +671,7 @@ def cmd_train(args) -> int:
 def add_cli(subparsers) -> None:
     p = subparsers.add_parser("train", help="train the metric network on the training scene")
     p.add_argument("--out", default="metric_planner.pt", help="checkpoint path (loss history: same name, .csv)")
-    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--recipe", choices=RECIPES, default="default")
     p.add_argument("--config", default=None, help="YAML mapping of TrainConfig fields overriding the recipe")
     p.add_argument("--epochs-per-stage", type=int, default=None)

@@ -323,8 +323,13 @@ def format_xy(point) -> str:
 
 def plan_result_to_diagnostics(result, stamp: Time | None = None, source: str = '',
                                name: str = 'metric_planner: plan',
-                               hardware_id: str = 'metric_planner') -> DiagnosticArray:
-    """The core's PlanResult as a DiagnosticArray with one status (OK on success, WARN otherwise)."""
+                               hardware_id: str = 'metric_planner',
+                               extra: Mapping[str, object] | None = None) -> DiagnosticArray:
+    """The core's PlanResult as a DiagnosticArray with one status (OK on success, WARN otherwise).
+
+    ``extra`` adds key/values after the result's (the node adds ``scene_revision``, ``obstacles``,
+    ``estimated_ms``, ``time_limit_ms`` and ``time_limit_exceeded``).
+    """
     ok = bool(result.success)
     status = DiagnosticStatus(
         level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN,
@@ -340,15 +345,17 @@ def plan_result_to_diagnostics(result, stamp: Time | None = None, source: str = 
             values.append((key, format_xy(point)))
     for key, ms in sorted((getattr(result, 'timings', None) or {}).items()):
         values.append((f'time_{key}_ms', float(ms)))
+    values.extend((str(k), v) for k, v in (extra or {}).items())
     status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values]
     return DiagnosticArray(header=Header(stamp=stamp if stamp is not None else Time()), status=[status])
 
 
-def plan_summary(result, source: str = '') -> str:
-    """One log line for a PlanResult: status, cost, length, clearance and total ms."""
+def plan_summary(result, source: str = '', revision: int | None = None) -> str:
+    """One log line for a PlanResult: status, cost, length, clearance, total ms (and the scene revision)."""
     total = (getattr(result, 'timings', None) or {}).get('total', float('nan'))
     head = f'plan[{source}] ' if source else 'plan '
+    rev = f' rev={revision}' if revision is not None else ''
     if result.success:
         return (f'{head}OK cost={result.cost:.4f} length={result.length:.3f} m '
-                f'clearance={result.clearance:.3f} m waypoints={len(result.path)} time={total:.1f} ms')
-    return f'{head}FAILED {result.reason}: {result.message} (time={total:.1f} ms)'
+                f'clearance={result.clearance:.3f} m waypoints={len(result.path)} time={total:.1f} ms{rev}')
+    return f'{head}FAILED {result.reason}: {result.message} (time={total:.1f} ms){rev}'

@@ -1,0 +1,508 @@
+"""``metric-planner results``: regenerate docs/RESULTS.md (and the figures) in one run.
+
+It evaluates the shipped checkpoint on every suite in both modes, reads the stored per-run
+evaluations of the recipe / ablation seed runs (``docs/results/runs/*.json``, written by the
+training campaign, see docs/TRAINING.md), writes ``docs/results/summary.csv`` (one row per
+run x suite x mode), the figures (``docs/figures``) and ``docs/RESULTS.md``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[2]
+SUITES = ("paper", "stress", "random", "corridor", "validation", "train")
+REPORT_SUITES = ("paper", "stress", "random", "corridor")
+MODES = ("guarded", "metric")
+
+# ---------------------------------------------------------------------------- the paper's numbers
+PAPER_BATCH = {  # Table "Per-scene breakdown": (pos cost, neg cost); all 12 succeed
+    "goal_only": (2.3, 4.5), "1obs_centre": (2.3, 1.3e5), "1obs_shift": (2.4, 1.8e5), "1obs_corner": (2.2, 1.4e5),
+    "1obs_far": (2.6, 9.7e4), "2obs_aligned": (2.7, 3.3e5), "2obs_diagonal": (2.7, 3.4e5),
+    "2obs_vertical": (2.7, 3.7e5), "2obs_unseen": (2.7, 2.9e5), "3obs_cluster": (3.5, 4.9e5),
+    "3obs_spread": (4.2, 4.7e5), "train": (2.6, 2.7e5),
+}
+PAPER_FRAME = {  # Table "Frame parameter ablation": scene -> (full pos, full neg, no-frame pos, no-frame neg)
+    "1obs_centre": (2.3, 1.3e5, 12.7, 1.1e7), "2obs_aligned": (2.7, 3.3e5, 38.6, 1.1e8),
+    "3obs_cluster": (3.5, 4.9e5, 46.2, 5.5e7), "goal_only": (2.3, 4.5, 2.3, 4.5), "train": (2.6, 2.7e5, 38.9, 3.4e7),
+}
+PAPER_FRAME_LABEL = {"1obs_centre": "1 obstacle", "2obs_aligned": "2 obstacles", "3obs_cluster": "3 obstacles",
+                     "goal_only": "Goal only", "train": "Train scene"}
+PAPER_STRESS = {  # Table "Compositional stress tests": (pos, neg); all 8 succeed
+    "dense4_box": (25.7, 6.5e5), "dense4_row": (21.4, 7.5e5), "dense5_cross": (1684, 7.7e5),
+    "dense5_mixed": (1452, 7.8e5), "dense6_plain": (3100, 9.4e5), "dense6_grid": (4385, 6.6e5),
+    "overlap_050": (2.6, 4.2e5), "overlap_025": (2.5, 4.0e5),
+}
+PAPER_RANDOM = {"success": "100/100", "median_pos": 3.6, "geomean_sep": "> 1e4"}
+PAPER_SPARSE = {"dense": "12/12", "topk6": "10/12"}
+
+
+# ---------------------------------------------------------------------------- formatting helpers
+def f3(v, nd=3):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if isinstance(v, str):
+        return v
+    return f"{v:.{nd}g}"
+
+
+def fe(v):
+    if v is None or isinstance(v, str):
+        return "–" if v is None else v
+    return f"{v:.2g}" if abs(v) < 100 else f"{v:.1e}".replace("e+0", "e").replace("e+", "e")
+
+
+def fr(v, nd=4):
+    return "–" if v is None else f"{v:.{nd}f}"
+
+
+def fc(v):
+    if v is None:
+        return "–"
+    if isinstance(v, str):
+        return "∞" if v == "inf" else v
+    return f"{v:+.3f}"
+
+
+def status(r) -> str:
+    if not r["feasible"]:
+        return "infeasible"
+    return "✓" if r["success"] else "✗"
+
+
+def _med(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else None
+
+
+def _span(xs, fmt=fr):
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return "–"
+    lo, hi = min(xs), max(xs)
+    return fmt(lo) if lo == hi else f"{fmt(lo)} – {fmt(hi)}"
+
+
+# ---------------------------------------------------------------------------- stored runs
+RUN_RE = re.compile(r"^(?P<group>.+)_s(?P<seed>\d+)$")
+
+
+def load_runs(runs_dir: Path) -> dict[str, dict[int, dict]]:
+    """{group: {seed: evaluation}} from ``runs_dir/*.json`` (file name ``<group>_s<seed>.json``)."""
+    out: dict[str, dict[int, dict]] = {}
+    for p in sorted(runs_dir.glob("*.json")):
+        m = RUN_RE.match(p.stem)
+        if not m:
+            continue
+        out.setdefault(m["group"], {})[int(m["seed"])] = json.loads(p.read_text())
+    return out
+
+
+def write_summary_csv(runs: dict[str, dict[int, dict]], path: Path) -> Path:
+    cols = ["group", "seed", "suite", "mode", "success", "feasible", "median_length_ratio", "max_length_ratio",
+            "min_clearance", "median_pos_cost", "geomean_separation", "crossing_sep_ge_1e3", "crossing_scenes",
+            "train_wall_s", "failed"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for g in sorted(runs):
+            for seed in sorted(runs[g]):
+                ev = runs[g][seed]
+                for suite, mm in ev["suites"].items():
+                    for mode, res in mm.items():
+                        s = res["summary"]
+                        w.writerow([g, seed, suite, mode, s["success"], s["feasible"], s["median_length_ratio"],
+                                    s["max_length_ratio"], s["min_clearance"], s["median_pos_cost"],
+                                    s["geomean_separation"], s["crossing_sep_ge_1e3"], s["crossing_scenes"],
+                                    (ev.get("meta") or {}).get("wall_time_s"), " ".join(s["failed"])])
+    return path
+
+
+def _rows(ev, suite, mode):
+    return {r["name"]: r for r in ev["suites"][suite][mode]["scenes"]}
+
+
+# ---------------------------------------------------------------------------- sections
+def section_targets(ev) -> list[str]:
+    su = lambda s, m: ev["suites"][s][m]["summary"]
+    go = lambda m: _rows(ev, "paper", m)["goal_only"]["length_ratio"]
+
+    def sep_line(m):
+        cross = [r for s in ("paper", "stress", "random") for r in ev["suites"][s][m]["scenes"]
+                 if r["feasible"] and r["straight_penetrates"]]
+        ok = sum(1 for r in cross if r["separation"] is not None and r["separation"] >= 1e3)
+        return ok, len(cross)
+
+    lines = ["| target (shipped model) | guarded | met | metric only | met |", "|---|---|---|---|---|"]
+
+    def row(label, fn, test):
+        vals = [fn(m) for m in MODES]
+        cells = []
+        for v in vals:
+            cells += [v[0], "yes" if test(v[1]) else "**no**"]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+
+    for suite, n_lab in (("paper", "12/12 paper scenes"), ("stress", "8/8 stress scenes"),
+                         ("random", "100% of feasible random scenes")):
+        row(n_lab + " (with median length ratio)",
+            lambda m, s=suite: (f"{su(s, m)['success']}/{su(s, m)['feasible']} (ratio {fr(su(s, m)['median_length_ratio'])})",
+                                su(s, m)["success"] == su(s, m)["feasible"]), lambda ok: ok)
+    row("separation ≥ 1e3 where the straight segment crosses a disc (paper+stress+random)",
+        lambda m: (f"{sep_line(m)[0]}/{sep_line(m)[1]} scenes", sep_line(m)[0] == sep_line(m)[1]), lambda ok: ok)
+    row("median length ratio ≤ 1.05, random suite",
+        lambda m: (fr(su("random", m)["median_length_ratio"]), (su("random", m)["median_length_ratio"] or 9) <= 1.05),
+        lambda ok: ok)
+    row("length ratio ≤ 1.02, goal-only scene",
+        lambda m: (fr(go(m)), (go(m) or 9) <= 1.02), lambda ok: ok)
+    return lines
+
+
+def section_batch(ev) -> list[str]:
+    g, m = _rows(ev, "paper", "guarded"), _rows(ev, "paper", "metric")
+    lines = ["| scene | obs | paper pos | ours pos | Δ pos | paper neg | ours neg | neg ours/paper | ours separation "
+             "| success g / m | length ratio g / m | clearance g / m |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, (pp, pn) in PAPER_BATCH.items():
+        r, q = g[name], m[name]
+        dpos = None if r["pos_cost"] is None else r["pos_cost"] - pp
+        nr = None if r["neg_cost"] is None else r["neg_cost"] / pn
+        lines.append(f"| {name} | {r['obstacles']} | {pp:g} | {f3(r['pos_cost'])} | {'–' if dpos is None else f'{dpos:+.2f}'} "
+                     f"| {fe(pn)} | {fe(r['neg_cost'])} | {'–' if nr is None else f'{nr:.2g}×'} | {fe(r['separation'])} "
+                     f"| {status(r)} / {status(q)} | {fr(r['length_ratio'])} / {fr(q['length_ratio'])} "
+                     f"| {fc(r['clearance'])} / {fc(q['clearance'])} |")
+    return lines
+
+
+def _group_seed_table(runs, groups, suites, labels) -> list[str]:
+    lines = ["| run | seeds | suite | guarded success | guarded median ratio | metric success | metric median ratio "
+             "| metric min clearance | sep ≥ 1e3 (crossing) |", "|---|---|---|---|---|---|---|---|---|"]
+    for g in groups:
+        if g not in runs:
+            continue
+        seeds = sorted(runs[g])
+        for suite in suites:
+            if any(suite not in runs[g][s]["suites"] for s in seeds):
+                continue
+            sg = [runs[g][s]["suites"][suite]["guarded"]["summary"] for s in seeds]
+            sm = [runs[g][s]["suites"][suite]["metric"]["summary"] for s in seeds]
+            succ = lambda ss: " ".join(f"{x['success']}/{x['feasible']}" for x in ss)
+            sep = " ".join(f"{x['crossing_sep_ge_1e3']}/{x['crossing_scenes']}" for x in sg)
+            lines.append(f"| {labels.get(g, g)} | {','.join(map(str, seeds))} | {suite} | {succ(sg)} "
+                         f"| {_span([x['median_length_ratio'] for x in sg])} | {succ(sm)} "
+                         f"| {_span([x['median_length_ratio'] for x in sm])} "
+                         f"| {_span([x['min_clearance'] for x in sm], fc)} | {sep} |")
+    return lines
+
+
+def section_frame(runs) -> list[str]:
+    lines = ["Paper: pos / neg cost with and without frame parameters. Ours: median over seeds (guarded mode), "
+             "metric-only success and median length ratio beside it.", "",
+             "| scene | paper full pos / neg | paper no-frame pos / neg | recipe | ours full pos / neg (success g/m, ratio g) "
+             "| ours no-frame pos / neg (success g/m, ratio g) |", "|---|---|---|---|---|---|"]
+    for name, (fp, fn, ap, an) in PAPER_FRAME.items():
+        for recipe in ("paper", "default"):
+            cells = []
+            for g in (recipe, f"{recipe}_noframe"):
+                if g not in runs:
+                    cells.append("not run")
+                    continue
+                rs = [_rows(runs[g][s], "paper", "guarded")[name] for s in sorted(runs[g])]
+                rm = [_rows(runs[g][s], "paper", "metric")[name] for s in sorted(runs[g])]
+                okg = sum(bool(r["success"]) for r in rs)
+                okm = sum(bool(r["success"]) for r in rm)
+                cells.append(f"{f3(_med([r['pos_cost'] for r in rs]))} / {fe(_med([r['neg_cost'] for r in rs]))} "
+                             f"({okg}/{len(rs)} / {okm}/{len(rm)}, {fr(_med([r['length_ratio'] for r in rs]), 3)})")
+            lines.append(f"| {PAPER_FRAME_LABEL[name]} (`{name}`) | {fp:g} / {fe(fn)} | {ap:g} / {fe(an)} | {recipe} "
+                         f"| {cells[0]} | {cells[1]} |")
+    return lines
+
+
+def section_stress(ev) -> list[str]:
+    g, m = _rows(ev, "stress", "guarded"), _rows(ev, "stress", "metric")
+    lines = ["| scene | obs | paper pos | ours pos | paper neg | ours neg | ours separation | success g / m "
+             "| length ratio g / m | clearance g / m |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, (pp, pn) in PAPER_STRESS.items():
+        if name not in g:
+            continue
+        r, q = g[name], m[name]
+        lines.append(f"| {name} | {r['obstacles']} | {pp:g} | {f3(r['pos_cost'])} | {fe(pn)} | {fe(r['neg_cost'])} "
+                     f"| {fe(r['separation'])} | {status(r)} / {status(q)} | {fr(r['length_ratio'])} / "
+                     f"{fr(q['length_ratio'])} | {fc(r['clearance'])} / {fc(q['clearance'])} |")
+    return lines
+
+
+def section_random(ev) -> list[str]:
+    lines = ["| | paper | ours guarded | ours metric only |", "|---|---|---|---|"]
+    s = {m: ev["suites"]["random"][m]["summary"] for m in MODES}
+    lines.append(f"| success | {PAPER_RANDOM['success']} | {s['guarded']['success']}/{s['guarded']['feasible']} feasible "
+                 f"({s['guarded']['infeasible']} infeasible) | {s['metric']['success']}/{s['metric']['feasible']} |")
+    for key, lab in (("median_length_ratio", "median length ratio"), ("max_length_ratio", "max length ratio")):
+        lines.append(f"| {lab} | not reported | {fr(s['guarded'][key])} | {fr(s['metric'][key])} |")
+    lines.append(f"| min / median clearance | not reported | {fc(s['guarded']['min_clearance'])} / "
+                 f"{fc(s['guarded']['median_clearance'])} | {fc(s['metric']['min_clearance'])} / "
+                 f"{fc(s['metric']['median_clearance'])} |")
+    lines.append(f"| median pos cost | {PAPER_RANDOM['median_pos']} | {f3(s['guarded']['median_pos_cost'])} "
+                 f"| {f3(s['metric']['median_pos_cost'])} |")
+    lines.append(f"| geometric-mean separation | {PAPER_RANDOM['geomean_sep']} | {fe(s['guarded']['geomean_separation'])} "
+                 f"| {fe(s['metric']['geomean_separation'])} |")
+    lines.append(f"| straight-crossing scenes with separation ≥ 1e3 | not reported | "
+                 f"{s['guarded']['crossing_sep_ge_1e3']}/{s['guarded']['crossing_scenes']} | "
+                 f"{s['metric']['crossing_sep_ge_1e3']}/{s['metric']['crossing_scenes']} |")
+    if s["metric"]["failed"]:
+        lines.append("")
+        lines.append(f"Metric-only failures: {', '.join(s['metric']['failed'])}.")
+    return lines
+
+
+def section_sparse(runs) -> list[str]:
+    lines = ["| recipe | gating | paper says | seeds | paper suite success g / m | median ratio g / m | random success g / m "
+             "| random median ratio g / m |", "|---|---|---|---|---|---|---|---|"]
+    for recipe in ("paper", "default"):
+        for g, lab in ((recipe, "dense sigmoid (9 slots)"), (f"{recipe}_topk6", "sparse top-6")):
+            if g not in runs:
+                lines.append(f"| {recipe} | {lab} | {PAPER_SPARSE['dense' if g == recipe else 'topk6']} | not run | | | | |")
+                continue
+            seeds = sorted(runs[g])
+            cell = lambda suite, m, key: " ".join(
+                (f"{runs[g][s]['suites'][suite][m]['summary']['success']}/{runs[g][s]['suites'][suite][m]['summary']['feasible']}"
+                 if key == "succ" else fr(runs[g][s]["suites"][suite][m]["summary"]["median_length_ratio"], 3))
+                for s in seeds)
+            lines.append(f"| {recipe} | {lab} | {PAPER_SPARSE['dense' if g == recipe else 'topk6']} | "
+                         f"{','.join(map(str, seeds))} | {cell('paper', 'guarded', 'succ')} / {cell('paper', 'metric', 'succ')} "
+                         f"| {cell('paper', 'guarded', 'r')} / {cell('paper', 'metric', 'r')} "
+                         f"| {cell('random', 'guarded', 'succ')} / {cell('random', 'metric', 'succ')} "
+                         f"| {cell('random', 'guarded', 'r')} / {cell('random', 'metric', 'r')} |")
+    return lines
+
+
+def section_corridor(ev, runs) -> list[str]:
+    res = ev["suites"]["corridor"]
+    gaps = list(res["guarded"].get("corridor", {}).keys())
+    lines = ["Which rim-to-rim gaps the planner's path goes through (✓) rather than round (✗); "
+             "for seed runs: number of seeds whose path goes through.", "",
+             "| model | mode | " + " | ".join(gaps) + " |", "|---|---|" + "---|" * len(gaps)]
+    for m in MODES:
+        c = res[m].get("corridor", {})
+        lines.append(f"| shipped | {m} | " + " | ".join("✓" if c.get(g) else "✗" for g in gaps) + " |")
+    for g in ("paper", "default", "paper_noframe", "default_noframe", "paper_topk6", "default_topk6"):
+        if g not in runs:
+            continue
+        for m in MODES:
+            cnt = []
+            for gap in gaps:
+                n = sum(1 for s in runs[g] if runs[g][s]["suites"].get("corridor", {}).get(m, {}).get("corridor", {}).get(gap))
+                cnt.append(f"{n}/{len(runs[g])}")
+            lines.append(f"| {g} | {m} | " + " | ".join(cnt) + " |")
+    return lines
+
+
+def section_separation(ev) -> list[str]:
+    lines = ["Straight-crossing scenes of the paper and stress suites (guarded): how deep the straight segment "
+             "goes into a disc and the separation it gets.", "",
+             "| scene | straight-segment depth (max over discs) | neg cost (cheapest penetrating path) | separation |",
+             "|---|---|---|---|"]
+    import numpy as np
+    from .evaluate import load_scenes
+    from .geometry import segments_clearance
+    for suite in ("paper", "stress"):
+        scenes = {s.name: s for s in load_scenes(suite)}
+        for r in ev["suites"][suite]["guarded"]["scenes"]:
+            if not r["straight_penetrates"]:
+                continue
+            s = scenes[r["name"]]
+            depth = -float(np.min([segments_clearance(s.start[None], s.goal[None], d[None])[0] for d in s.obstacles]))
+            cheapest = min(r["neg_paths"], key=lambda k: r["neg_paths"][k] or math.inf)
+            lines.append(f"| {r['name']} | {depth:.3f} | {fe(r['neg_cost'])} ({cheapest}) | {fe(r['separation'])} |")
+    return lines
+
+
+# ---------------------------------------------------------------------------- document
+def build_markdown(ev, runs, figures: list[str], wall_s: float, command: str, meta: dict) -> str:
+    labels = {"paper": "paper recipe", "default": "default recipe", "paper_noframe": "paper, frame heads frozen",
+              "default_noframe": "default, frame heads frozen", "paper_topk6": "paper, sparse top-6",
+              "default_topk6": "default, sparse top-6"}
+    L: list[str] = []
+    L += ["# Results", "",
+          f"Generated by `{command}` in {wall_s:.0f} s on this machine (2 CPU cores; evaluates the shipped model on "
+          "every suite in both modes, reads the stored seed runs, redraws the figures). Do not edit by hand.", "",
+          f"Shipped model: `metric_planner_ros/weights/default.pt` — recipe `{meta.get('recipe')}`, seed "
+          f"{meta.get('seed')}, {meta.get('epochs')} epochs, trained in {meta.get('wall_time_s')} s; chosen on the "
+          "validation suite by the rule in [TRAINING.md](TRAINING.md#selection-rule).", "",
+          "## Definitions", "",
+          "* **success**: the planner's start→goal path is collision-free against the exact discs (clearance > 0). "
+          "Success is always shown with the length ratio beside it.",
+          "* **pos cost**: metric cost ∫√(γ̇ᵀGγ̇) of the planner's path. **neg cost**: minimum metric cost over "
+          "obstacle-penetrating paths — the straight start→goal segment when it penetrates, and start→centre→goal for "
+          "every obstacle. **separation** = neg / pos (undefined without obstacles: goal_only has no penetrating path).",
+          "* **length ratio**: Euclidean length / exact shortest collision-free length (tangent visibility graph, "
+          "`core.exact`). **clearance**: exact minimum distance to the disc rims (negative = penetrates).",
+          "* **infeasible**: no collision-free path exists at all; reported as infeasible, never as success or failure.",
+          "* modes: **guarded** (product default: grid edges that clip a disc are removed) and **metric** (guard off: "
+          "the metric alone must keep the geodesic out of the discs — the paper's claim). In the tables `g / m` = "
+          "guarded / metric only.", "",
+          "## Targets", ""]
+    L += section_targets(ev)
+    L += ["", "## Per-scene breakdown (paper Table \"Per-scene breakdown\")", ""]
+    L += section_batch(ev)
+    L += ["", "The paper's positive costs (2.2–2.7 for paths whose Euclidean length is at least 2.83) are *below* the "
+          "Euclidean length, i.e. its metric shrinks free space; our default recipe keeps G ≈ I away from obstacles, "
+          "so our pos cost ≈ path length. Our neg costs are bounded by the core's h_max = 20 (√λ ≤ e^10 ≈ 2.2e4 per "
+          "unit length), so they are 10–100× below the paper's unbounded ones.", "",
+          "## Frame-parameter ablation (paper Table \"Frame parameter ablation\")", ""]
+    L += section_frame(runs)
+    L += ["", "## Compositional stress tests (paper Table \"Compositional stress tests\")", ""]
+    L += section_stress(ev)
+    L += ["", "## Random suite (100 scenes, 1–6 discs)", ""]
+    L += section_random(ev)
+    L += ["", "## Sparse-gating ablation", "",
+          "Per seed, space-separated.", ""]
+    L += section_sparse(runs)
+    L += ["", "## Recipes, ablations and seed spread", "",
+          "Every seed run, evaluated on every suite in both modes (per-seed values space-separated; ranges are "
+          "min – max over seeds). Full per-scene data: `docs/results/runs/<run>.json`; one row per run × suite × mode: "
+          "`docs/results/summary.csv`.", ""]
+    groups = [g for g in ("paper", "default", "paper_noframe", "default_noframe", "paper_topk6", "default_topk6")]
+    L += _group_seed_table(runs, groups, ("paper", "stress", "random", "corridor", "validation"), labels)
+    L += ["", "## Corridor test", ""]
+    L += section_corridor(ev, runs)
+    L += ["", "## Separation where the straight segment crosses a disc", ""]
+    L += section_separation(ev)
+    L += ["", "## Figures", ""]
+    for f in figures:
+        L.append(f"![{Path(f).stem}](figures/{Path(f).name})")
+        L.append("")
+    L += ["## Closing note", ""]
+    L += closing_note(ev)
+    return "\n".join(L) + "\n"
+
+
+def closing_note(ev) -> list[str]:
+    notes = []
+    su = lambda s, m: ev["suites"][s][m]["summary"]
+    short = []
+    for s in ("paper", "stress", "random"):
+        for m in MODES:
+            x = su(s, m)
+            if x["success"] < x["feasible"]:
+                short.append(f"{s} ({m}): {x['success']}/{x['feasible']}, failed {', '.join(x['failed'])}")
+    if short:
+        notes.append("* Success shortfalls: " + "; ".join(short) + ".")
+    cross = [r for s in ("paper", "stress", "random") for r in ev["suites"][s]["guarded"]["scenes"]
+             if r["feasible"] and r["straight_penetrates"]]
+    low = [r for r in cross if r["separation"] is None or r["separation"] < 1e3]
+    if low:
+        notes.append(
+            f"* Separation ≥ 1e3 is missed in {len(low)} of {len(cross)} straight-crossing scenes. In every one of them "
+            "the straight segment only clips a disc (see the depth table), so it is also the cheapest penetrating path. "
+            "A metric with |eigenvalues of H| ≤ h_max = 20 charges at most e^10 ≈ 2.2e4 per unit length, and only in "
+            "one direction at a time; a chord of length c that enters a disc by depth δ mostly runs tangentially — "
+            "exactly like a legitimate path hugging the rim a hair outside — and can cost at most about "
+            "e^10·2δ (radially stiff barrier) or e^7·c (isotropic one). For δ of a few hundredths that is below "
+            "1e3 × the free-path cost whatever the network does. Fixes: a larger h_max (the core's bound; the paper "
+            "reports no bound and 1e5 separations), or a barrier that switches from identity to saturation within "
+            "~0.01 of the rim, which the kernel family exp(-σd(ρ/r)^p), p ≤ 5, can only do with extreme amplitudes "
+            "and which the 0.03-spaced planning grid could not resolve anyway.")
+    notes.append("* All numbers above are produced by the same code path (`core.evaluate`) that `metric-planner eval` "
+                 "uses; the suites were fixed before training and not changed afterwards.")
+    return notes
+
+
+def run_results(out_md: Path, runs_dir: Path, fig_dir: Path, checkpoint=None, command="metric-planner results",
+                figures: bool = True) -> Path:
+    from .checkpoint import SHIPPED
+    from .evaluate import evaluate_checkpoint
+    t0 = time.perf_counter()
+    ev = evaluate_checkpoint(checkpoint, SUITES)
+    from .checkpoint import load_checkpoint
+    _, meta = load_checkpoint(checkpoint or SHIPPED)
+    runs = load_runs(runs_dir)
+    write_summary_csv(runs, runs_dir.parent / "summary.csv")
+    (runs_dir.parent / "shipped_eval.json").write_text(json.dumps(ev, separators=(",", ":")))
+    figs: list[str] = []
+    if figures:
+        from .figures import make_figures
+        hist = {}
+        for g in ("paper",):
+            for seed in sorted(runs.get(g, {})):
+                p = runs_dir / f"{g}_s{seed}.csv"
+                if p.is_file():
+                    hist[f"{g} recipe seed {seed}"] = str(p)
+                    break
+        figs = [str(p) for p in make_figures(fig_dir, checkpoint, None,
+                                             evals={s: ev["suites"][s]["guarded"] for s in ("paper", "random")},
+                                             paper_numbers=PAPER_BATCH, extra_histories=hist)]
+    wall = time.perf_counter() - t0
+    md = build_markdown(ev, runs, figs, wall, command, meta)
+    out_md.write_text(md)
+    return out_md
+
+
+RUN_META_KEYS = ("recipe", "seed", "epochs", "wall_time_s", "data_time_s", "final", "diagnostics", "train_config",
+                 "torch_version", "threads")
+
+
+def store_run(checkpoint: str | Path, name: str, runs_dir: Path, copy_history: bool = True) -> Path:
+    """Evaluate one trained checkpoint on every suite, both modes, into ``runs_dir/<name>.json``.
+
+    ``name`` must be ``<group>_s<seed>`` (e.g. ``default_noframe_s2``); with ``copy_history`` the loss
+    history next to the checkpoint is copied beside it (``<name>.csv``) when present.
+    """
+    import shutil
+    from .checkpoint import load_checkpoint
+    from .evaluate import evaluate_checkpoint
+    if not RUN_RE.match(name):
+        raise ValueError(f"run name {name!r} must look like <group>_s<seed>")
+    t0 = time.perf_counter()
+    ev = evaluate_checkpoint(checkpoint, SUITES)
+    _, meta = load_checkpoint(checkpoint)
+    ev["meta"] = {k: meta.get(k) for k in RUN_META_KEYS}
+    ev["meta"]["diagnostics_v"] = 2
+    ev["eval_wall_s"] = round(time.perf_counter() - t0, 1)
+    hist = Path(checkpoint).with_suffix(".csv")
+    if hist.is_file():
+        from .train import read_history
+        h = read_history(hist)
+        ev["meta"]["train_stats"] = {
+            k: statistics.mean(row[k] for row in h) for k in ("pos_penetrating", "pos_penetrating_used")
+            if h and k in h[0]}
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    out = runs_dir / f"{name}.json"
+    out.write_text(json.dumps(ev, separators=(",", ":")))
+    if hist.is_file() and copy_history:
+        shutil.copyfile(hist, runs_dir / f"{name}.csv")
+    return out
+
+
+def cmd_results(args) -> int:
+    if args.store_run:
+        if not args.name:
+            print("error: --store-run needs --name <group>_s<seed>", file=sys.stderr)
+            return 2
+        print(f"wrote {store_run(args.store_run, args.name, Path(args.runs))}")
+        return 0
+    cmd = "metric-planner results" + ("" if args.out == "docs/RESULTS.md" else f" --out {args.out}")
+    p = run_results(Path(args.out), Path(args.runs), Path(args.figures), args.checkpoint, cmd,
+                    figures=not args.no_figures)
+    print(f"wrote {p}")
+    return 0
+
+
+def add_cli(subparsers) -> None:
+    p = subparsers.add_parser("results", help="regenerate docs/RESULTS.md (+ figures) from one run")
+    p.add_argument("--out", default="docs/RESULTS.md")
+    p.add_argument("--runs", default="docs/results/runs", help="stored seed-run evaluations (*.json)")
+    p.add_argument("--figures", default="docs/figures")
+    p.add_argument("--checkpoint", default=None, help="model to report (default: the shipped weights)")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--store-run", default=None, metavar="CKPT",
+                   help="instead: evaluate one seed-run checkpoint on every suite into RUNS/<name>.json")
+    p.add_argument("--name", default=None, help="run name for --store-run, <group>_s<seed>")
+    p.set_defaults(func=cmd_results)

@@ -1,0 +1,204 @@
+"""Shared pieces of the reliability suite: message strategies, an output recorder, answer checks.
+
+The checks are written from the README's contract, not from the node's code:
+
+- an answer is *verified* when it is non-empty, starts at the requested start, ends at the goal
+  (or within the tolerance of it), stays inside the map and has positive exact clearance from
+  every disc inflated by ``robot_radius``;
+- otherwise it is an empty plan whose diagnostics carry a reason from ``REASONS``.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+from hypothesis import strategies as st
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from visualization_msgs.msg import Marker, MarkerArray
+
+from metric_planner_ros.core.geometry import polyline_clearance
+from metric_planner_ros.ros import conversions as conv
+from metric_planner_ros.ros.node import MetricPlannerNode
+
+REASONS = {'START_OUTSIDE_MAP', 'GOAL_OUTSIDE_MAP', 'START_OCCUPIED', 'GOAL_OCCUPIED', 'NO_VALID_PATH',
+           'PATH_IN_COLLISION', 'INVALID_INPUT', 'LIMIT_EXCEEDED'}
+# A refusal: the input was not used and the node's state must be exactly as before.
+REFUSALS = {'INVALID_INPUT', 'LIMIT_EXCEEDED'}
+FUZZ_PARAMS = {'grid_size': 41, 'field_stride': 4}
+INT32 = (-2 ** 31, 2 ** 31 - 1)
+
+# ------------------------------------------------------------------------------ strategies
+# Every float a message field can hold is fair game; these weight the interesting ones.
+nasty_floats = st.one_of(
+    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 5e-324, 1e-300, 1e9, -1e9,
+                     1.5, -1.5, 1.5000001, 3.0]),
+    st.floats(allow_nan=True, allow_infinity=True),
+)
+map_floats = st.floats(min_value=-1.6, max_value=1.6, allow_nan=False)   # near and just outside the map
+coords = st.one_of(map_floats, map_floats, nasty_floats)
+radii = st.one_of(st.floats(min_value=0.005, max_value=0.4), st.sampled_from([0.0, -0.1, 1e300, 2.0]), nasty_floats)
+frames = st.sampled_from(['map', 'map', 'map', '', 'odom', '/map', 'map ', 'MAP', 'base_link', 'map\x00x', 'ü'])
+namespaces = st.sampled_from(['a', 'b', '', 'scene', 'test'])
+marker_ids = st.one_of(st.integers(0, 5), st.sampled_from(list(INT32)))       # few ids: duplicates are common
+marker_types = st.sampled_from([Marker.CYLINDER, Marker.CYLINDER, Marker.SPHERE, Marker.CUBE, Marker.ARROW,
+                                Marker.TEXT_VIEW_FACING, 99, -1])
+marker_actions = st.sampled_from([Marker.ADD, Marker.ADD, Marker.ADD, Marker.MODIFY, Marker.DELETE,
+                                  Marker.DELETEALL, 1, 7, -3])
+
+
+def _corrupt(draw, values: dict, nasty: dict) -> dict:
+    """Replace 0-3 of the named fields by hostile values (0 half the time: most inputs stay usable)."""
+    k = draw(st.sampled_from([0, 0, 0, 1, 1, 2, 3]))
+    for name in draw(st.lists(st.sampled_from(sorted(nasty)), min_size=k, max_size=k, unique=True)):
+        values[name] = draw(nasty[name])
+    return values
+
+
+@st.composite
+def markers(draw) -> Marker:
+    """A disc marker near the map, with 0-3 fields made hostile; other types/actions/frames mixed in."""
+    r = draw(st.floats(min_value=0.005, max_value=0.4))
+    v = {'ns': draw(namespaces), 'id': draw(marker_ids), 'type': Marker.CYLINDER, 'action': Marker.ADD,
+         'frame': 'map', 'x': draw(map_floats), 'y': draw(map_floats), 'z': 0.1, 'sx': 2 * r, 'sy': 2 * r, 'sz': 0.2}
+    v = _corrupt(draw, v, {'type': marker_types, 'action': marker_actions, 'frame': frames, 'x': nasty_floats,
+                           'y': nasty_floats, 'z': nasty_floats, 'sx': st.one_of(radii.map(lambda r: 2 * r), nasty_floats),
+                           'sy': nasty_floats, 'sz': nasty_floats})
+    m = Marker(ns=v['ns'], id=v['id'], type=v['type'], action=v['action'])
+    m.header.frame_id = v['frame']
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = v['x'], v['y'], v['z']
+    m.pose.orientation.w = 1.0
+    m.scale.x, m.scale.y, m.scale.z = v['sx'], v['sy'], v['sz']
+    return m
+
+
+marker_arrays = st.lists(markers(), min_size=0, max_size=8).map(lambda ms: MarkerArray(markers=ms))
+
+
+@st.composite
+def pose_stamped(draw, cls=PoseStamped):
+    """A pose in or near the map, with 0-3 fields (frame, x, y, z, quaternion) made hostile."""
+    msg = cls()
+    pose = msg.pose.pose if cls is PoseWithCovarianceStamped else msg.pose
+    yaw = draw(st.floats(-math.pi, math.pi))
+    v = {'frame': draw(st.sampled_from(['map', ''])), 'x': draw(map_floats), 'y': draw(map_floats), 'z': 0.0,
+         'q': (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))}
+    v = _corrupt(draw, v, {'frame': frames, 'x': nasty_floats, 'y': nasty_floats, 'z': nasty_floats,
+                           'q': st.tuples(nasty_floats, nasty_floats, nasty_floats, nasty_floats)})
+    msg.header.frame_id = v['frame']
+    pose.position.x, pose.position.y, pose.position.z = v['x'], v['y'], v['z']
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = v['q']
+    return msg
+
+
+float32_tolerance = st.integers(0, 3).flatmap(lambda i: st.one_of(
+    st.sampled_from([-0.1, math.nan, math.inf, -math.inf, 1e38, 3e-45]),
+    st.floats(width=32, allow_nan=True, allow_infinity=True)) if i == 0 else st.floats(0.0, 0.5, width=32))
+
+
+# ------------------------------------------------------------------------------ reference semantics
+def apply_markers_reference(discs: dict, msg: MarkerArray, frame: str):
+    """The README's MarkerArray rules, independently of conversions.py: (new discs, or None if refused)."""
+    if len(msg.markers) == 0:
+        return None
+    out = dict(discs)
+    for m in msg.markers:
+        if m.action == Marker.DELETEALL:
+            out.clear()
+        elif m.action == Marker.DELETE:
+            out.pop((m.ns, m.id), None)
+        elif m.action == Marker.ADD:
+            if m.type not in (Marker.CYLINDER, Marker.SPHERE):
+                continue
+            if m.header.frame_id not in ('', frame):
+                return None
+            p, s = m.pose.position, m.scale
+            if not all(math.isfinite(v) for v in (p.x, p.y, p.z, s.x, s.y, s.z)) or s.x / 2.0 <= 0:
+                return None
+            out[(m.ns, m.id)] = (p.x, p.y, s.x / 2.0)
+        else:
+            return None
+    return out
+
+
+# ------------------------------------------------------------------------------ recorder
+class Recorder:
+    """Records what a node publishes (in-process, so nothing is lost to QoS) and still publishes it."""
+
+    def __init__(self, node: MetricPlannerNode):
+        self.lock = threading.Lock()
+        self.diags: list[dict] = []
+        self.plans: list = []
+        self.fields: list = []
+        for attr, store in (('_diag_pub', self.diags), ('_plan_pub', self.plans), ('_field_pub', self.fields)):
+            pub = getattr(node, attr)
+            original = pub.publish
+
+            def publish(msg, _orig=original, _store=store, _diag=(attr == '_diag_pub')):
+                with self.lock:
+                    _store.append({kv.key: kv.value for kv in msg.status[0].values} if _diag else msg)
+                _orig(msg)
+            pub.publish = publish
+
+    def mark(self) -> tuple[int, int, int]:
+        with self.lock:
+            return len(self.diags), len(self.plans), len(self.fields)
+
+    def since(self, mark):
+        with self.lock:
+            return self.diags[mark[0]:], self.plans[mark[1]:], self.fields[mark[2]:]
+
+
+def make_node(**params) -> tuple[MetricPlannerNode, Recorder]:
+    from rclpy.parameter import Parameter
+    node = MetricPlannerNode(parameter_overrides=[Parameter(k, value=v) for k, v in {**FUZZ_PARAMS, **params}.items()])
+    return node, Recorder(node)
+
+
+def unwrapped(method):
+    """The callback without the node's catch-all: a test sees any exception the code would have hidden."""
+    return getattr(method, '__wrapped__', method)
+
+
+# ------------------------------------------------------------------------------ checks
+def inflated(discs, robot_radius: float) -> np.ndarray:
+    d = np.array(discs, dtype=float).reshape(-1, 3)
+    d[:, 2] += robot_radius
+    return d
+
+
+def check_verified_path(path, start, goal, discs, bounds, robot_radius=0.0, tolerance=0.0, what=''):
+    """A path the node reported as a success must be a real, collision-free plan on these discs."""
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    assert len(path) >= 2 or (len(path) == 1 and np.hypot(*(np.asarray(start, float) - goal)) <= tolerance + 1e-9), \
+        f'{what}: success with {len(path)} waypoint(s)'   # one waypoint only when start is the goal
+    assert np.all(np.isfinite(path)), f'{what}: non-finite waypoint'
+    np.testing.assert_allclose(path[0], start, atol=1e-6, err_msg=f'{what}: path does not start at the start')
+    assert np.hypot(*(path[-1] - np.asarray(goal, float))) <= tolerance + 1e-6, f'{what}: path does not reach the goal'
+    xmin, xmax, ymin, ymax = bounds
+    eps = 1e-9 * max(1.0, abs(xmax - xmin), abs(ymax - ymin))
+    assert np.all((path[:, 0] >= xmin - eps) & (path[:, 0] <= xmax + eps)
+                  & (path[:, 1] >= ymin - eps) & (path[:, 1] <= ymax + eps)), f'{what}: path leaves the map'
+    clearance = polyline_clearance(path, inflated(discs, robot_radius))
+    assert clearance > 0, f'{what}: path collides (clearance {clearance})'
+
+
+def check_failed_answer(diag: dict, path, what=''):
+    assert len(path) == 0, f'{what}: failed plan with waypoints'
+    assert diag['success'] == 'false' and diag['reason'] in REASONS, f'{what}: {diag}'
+    assert diag['message'], f'{what}: failure without a message'
+
+
+def field_ok(msg: MarkerArray) -> bool:
+    if not msg.markers or msg.markers[0].action != Marker.DELETEALL:
+        return False
+    for m in msg.markers[1:]:
+        vals = (m.scale.x, m.scale.y, m.scale.z, m.pose.position.x, m.pose.position.y,
+                m.pose.orientation.z, m.pose.orientation.w, m.color.r, m.color.g, m.color.b, m.color.a)
+        if not all(math.isfinite(v) for v in vals) or m.scale.x <= 0 or m.scale.y <= 0:
+            return False
+    return True
+
+
+def path_of(msg) -> np.ndarray:
+    return conv.path_from_msg(msg)
