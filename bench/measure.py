@@ -69,9 +69,11 @@ class Runs:
     times: list = field(default_factory=list)      # ms, wall time of each call
     checks: list = field(default_factory=list)     # one Check per run
     stages: dict = field(default_factory=dict)     # stage -> list of ms (ours only)
+    cpu: list = field(default_factory=list)        # ms, CPU time of the calling thread (less load-sensitive)
 
-    def add(self, ms: float, check: Check, stages: dict | None = None):
+    def add(self, ms: float, check: Check, stages: dict | None = None, cpu: float = math.nan):
         self.times.append(ms)
+        self.cpu.append(cpu)
         self.checks.append(check)
         for k, v in (stages or {}).items():
             self.stages.setdefault(k, []).append(v)
@@ -95,6 +97,7 @@ def summarise(per_scene: dict[str, Runs]) -> dict:
         "returned": sum(c.returned for c in checks), "free": len(ok),
         "success_rate": len(ok) / len(checks) if checks else math.nan,
         "median_ms": median(times), "p90_ms": p90(times),
+        "median_cpu_ms": median([t for r in per_scene.values() for t in r.cpu]),
         "median_ratio": median([c.ratio for c in ok]), "p90_ratio": p90([c.ratio for c in ok]),
         "max_ratio": max([c.ratio for c in ok], default=math.nan),
         "min_clearance": min([c.clearance for c in checks if c.returned], default=math.nan),
@@ -102,9 +105,14 @@ def summarise(per_scene: dict[str, Runs]) -> dict:
     }
 
 
-def pair_ratios(ours: dict[str, Runs], peer: dict[str, Runs]) -> dict:
-    """ours/peer time ratio per scene (median of ours / median of peer, same run), then summarised."""
-    r = [median(ours[s].times) / median(peer[s].times) for s in ours if s in peer and median(peer[s].times) > 0]
+def pair_ratios(ours: dict[str, Runs], peer: dict[str, Runs], attr: str = "times") -> dict:
+    """ours/peer time ratio per scene (median of ours / median of peer, same run), then summarised.
+
+    ``attr`` "times" pairs wall times, "cpu" the CPU times of the calling thread.
+    """
+    def med(r):
+        return median(getattr(r, attr))
+    r = [med(ours[s]) / med(peer[s]) for s in ours if s in peer and med(peer[s]) > 0]
     r = [x for x in r if math.isfinite(x)]
     return {"median": median(r), "min": min(r, default=math.nan), "max": max(r, default=math.nan), "n": len(r)}
 

@@ -21,9 +21,9 @@ def pct(x):
 
 
 def _suite_table(sec: dict) -> list[str]:
-    rows = ["| planner | median ms | p90 ms | collision-free | verified | median length ratio | p90 ratio | "
-            "min clearance | ours cold / peer | ours warm / peer |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    rows = ["| planner | median ms | p90 ms | median CPU ms | collision-free | verified | median length ratio | "
+            "p90 ratio | min clearance | ours cold / peer | ours warm / peer | ours cold / peer, CPU |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, s in sec["methods"].items():
         floor = "floor" in name
         cr, wr = s.get("cold_over_peer", {}), s.get("warm_over_peer", {})
@@ -31,9 +31,10 @@ def _suite_table(sec: dict) -> list[str]:
         ver = "–" if floor else f"{s['verified']}/{s['runs']}"
         c_over = "–" if name.startswith("ours") else f(cr.get("median"), 3)
         w_over = "–" if name.startswith("ours") else f(wr.get("median"), 3)
-        rows.append(f"| {name} | {f(s['median_ms'])} | {f(s['p90_ms'])} | {free} | {ver} | "
-                    f"{f(s['median_ratio'], 4)} | {f(s['p90_ratio'], 4)} | {f(s['min_clearance'], 4)} | "
-                    f"{c_over} | {w_over} |")
+        cc_over = "–" if name.startswith("ours") else f(s.get("cold_over_peer_cpu", {}).get("median"), 3)
+        rows.append(f"| {name} | {f(s['median_ms'])} | {f(s['p90_ms'])} | {f(s.get('median_cpu_ms'))} | {free} | "
+                    f"{ver} | {f(s['median_ratio'], 4)} | {f(s['p90_ratio'], 4)} | {f(s['min_clearance'], 4)} | "
+                    f"{c_over} | {w_over} | {cc_over} |")
     return rows
 
 
@@ -49,7 +50,8 @@ def _stage_table(sec: dict) -> list[str]:
     return rows
 
 
-def targets(res: dict) -> list[tuple[str, str, bool | None]]:
+def targets(res: dict, before: dict | None = None) -> list[tuple]:
+    """(target, measured, met on wall time, met on the planning thread's CPU time or None)."""
     out = []
     paper = res.get("paper", {}).get("methods", {})
     cold = paper.get(COLD)
@@ -58,13 +60,16 @@ def targets(res: dict) -> list[tuple[str, str, bool | None]]:
         fields = [cold["per_scene"][s]["stages"].get("field", math.nan) for s in three]
         fmed = sorted(fields)[len(fields) // 2] if fields else math.nan
         out.append(("metric field, 101² grid, 3 obstacles ≤ 2 ms (median)", f"{f(fmed, 3)} ms ({', '.join(three)})",
-                    fmed <= 2.0 if math.isfinite(fmed) else None))
-        e2e = cold["median_ms"]
+                    fmed <= 2.0 if math.isfinite(fmed) else None, None))
+        e2e, e2e_cpu = cold["median_ms"], cold.get("median_cpu_ms", math.nan)
         floor = paper.get(FLOOR, {}).get("median_ms", math.nan)
-        out.append(("end to end, paper scene (cold) ≤ 5 ms median", f"{f(e2e, 2)} ms", e2e <= 5.0))
+        out.append(("end to end, paper scene (cold) ≤ 5 ms median", f"{f(e2e, 2)} ms wall, {f(e2e_cpu, 2)} ms CPU",
+                    e2e <= 5.0, e2e_cpu <= 5.0 if math.isfinite(e2e_cpu) else None))
         cr = paper.get(FLOOR, {}).get("cold_over_peer", {}).get("median", math.nan)
+        crc = paper.get(FLOOR, {}).get("cold_over_peer_cpu", {}).get("median", math.nan)
         out.append(("… within 2× of the bare scipy Dijkstra 101² (same run, per-scene pairs)",
-                    f"floor {f(floor, 2)} ms; ours/floor median {f(cr, 2)}×", cr <= 2.0 if math.isfinite(cr) else None))
+                    f"floor {f(floor, 2)} ms; ours/floor median {f(cr, 2)}× wall, {f(crc, 2)}× CPU",
+                    cr <= 2.0 if math.isfinite(cr) else None, crc <= 2.0 if math.isfinite(crc) else None))
     comp = res.get("obstacles", {}).get("composer", {})
     if len(comp) >= 2 and all(comp.values()):
         ks = sorted(int(k) for k in comp)
@@ -74,43 +79,54 @@ def targets(res: dict) -> list[tuple[str, str, bool | None]]:
         expo = math.log(ex[-1] / ex[-2]) / math.log(kp[-1] / kp[-2])
         out.append(("composer cost linear in obstacle count (exact composer, 101², 1 thread)",
                     ", ".join(f"{k} discs {f(v, 2)} ms ({f(v / q, 3)} ms/keypoint)" for k, v, q in zip(ks, ex, kp))
-                    + f"; growth exponent {kp[-2]}→{kp[-1]} keypoints {f(expo, 2)}", expo <= 1.1))
+                    + f"; growth exponent {kp[-2]}→{kp[-1]} keypoints {f(expo, 2)}", expo <= 1.1, None))
     rt = res.get("ros", {}).get("round_trip")
     if rt:
         out.append(("~/make_plan round trip, cached scene ≤ 8 ms median", f"{f(rt['median_ms'], 2)} ms",
-                    rt["median_ms"] <= 8.0))
+                    rt["median_ms"] <= 8.0, None))
     grid = res.get("grid", {}).get("methods", {}).get("ours cold", {})
     if "401" in grid:
-        v = grid["401"]["median_ms"]
-        out.append(("401² end to end ≤ 150 ms (cold)", f"{f(v, 1)} ms", v <= 150.0))
+        v, vc = grid["401"]["median_ms"], grid["401"].get("median_cpu_ms", math.nan)
+        out.append(("401² end to end ≤ 150 ms (cold)", f"{f(v, 1)} ms wall, {f(vc, 1)} ms CPU", v <= 150.0,
+                    vc <= 150.0 if math.isfinite(vc) else None))
     rnd = res.get("random", {}).get("methods", {})
     for suite_name, suite in (("paper", paper), ("random", rnd)):
         c = suite.get(COLD)
         conn = suite.get("OMPL RRTConnect + simplify")
         if c and conn:
             ratio = conn["cold_over_peer"]["median"]
+            rc = conn.get("cold_over_peer_cpu", {}).get("median", math.nan)
+            rw = conn["warm_over_peer"]["median"]
             out.append((f"{suite_name}: at least as fast as OMPL RRTConnect+simplify at 100% collision-free",
-                        f"ours/RRTConnect {f(ratio, 3)}×; collision-free ours {pct(c['success_rate'])}, "
-                        f"RRTConnect {pct(conn['success_rate'])}",
-                        ratio <= 1.0 and c["success_rate"] == 1.0))
+                        f"ours cold/RRTConnect {f(ratio, 3)}× wall, {f(rc, 3)}× CPU (warm, cached scene: "
+                        f"{f(rw, 3)}×); collision-free ours {pct(c['success_rate'])}, "
+                        f"RRTConnect {pct(conn['success_rate'])}; length ratio ours {f(c['median_ratio'], 4)}, "
+                        f"RRTConnect {f(conn['median_ratio'], 4)}",
+                        ratio <= 1.0 and c["success_rate"] == 1.0,
+                        (rc <= 1.0 and c["success_rate"] == 1.0) if math.isfinite(rc) else None))
         rs = suite.get("OMPL RRT* 0.05 s")
         if c and rs:
             ratio = rs["cold_over_peer"]["median"]
-            out.append((f"{suite_name}: ≥ 10× faster than OMPL RRT* 0.05 s", f"ours/RRT* {f(ratio, 4)}× "
-                        f"({f(1 / ratio if ratio else math.nan, 1)}× faster)", ratio <= 0.1))
+            rc = rs.get("cold_over_peer_cpu", {}).get("median", math.nan)
+            out.append((f"{suite_name}: ≥ 10× faster than OMPL RRT* 0.05 s", f"ours cold/RRT* {f(ratio, 4)}× wall "
+                        f"({f(1 / ratio if ratio else math.nan, 1)}× faster), {f(rc, 4)}× CPU; length ratio ours "
+                        f"{f(c['median_ratio'], 4)}, RRT* 0.05 s {f(rs['median_ratio'], 4)}", ratio <= 0.1,
+                        rc <= 0.1 if math.isfinite(rc) else None))
     c = rnd.get(COLD)
     if c:
+        b = (before or {}).get("random", {}).get("methods", {}).get(COLD, {}).get("median_ratio", math.nan)
         out.append(("random suite median length ratio ≤ 1.03 (and no worse than before the speed work)",
-                    f"{f(c['median_ratio'], 4)}", c["median_ratio"] <= 1.03))
+                    f"{f(c['median_ratio'], 5)} (before: {f(b, 5)})",
+                    c["median_ratio"] <= 1.03 and not (math.isfinite(b) and c["median_ratio"] > b), None))
         out.append(("every returned path verified, random + paper", f"{c['verified']}/{c['runs']} random, "
                     f"{paper[COLD]['verified']}/{paper[COLD]['runs']} paper (ours)",
-                    c["verified"] == c["runs"] and paper[COLD]["verified"] == paper[COLD]["runs"]))
+                    c["verified"] == c["runs"] and paper[COLD]["verified"] == paper[COLD]["runs"], None))
     mem = res.get("ros", {}).get("memory", {})
     if "rss_startup_mib" in mem:
         out.append((f"node RSS: no growth over {mem['requests']} requests",
                     f"{f(mem['rss_startup_mib'], 1)} MiB after start-up → {f(mem['rss_end_mib'], 1)} MiB "
                     f"(growth {f(mem['growth_mib'], 1)} MiB; after the first tenth {f(mem['growth_after_first_tenth_mib'], 1)} MiB)",
-                    mem["growth_after_first_tenth_mib"] < 2.0))
+                    mem["growth_after_first_tenth_mib"] < 2.0, None))
     return out
 
 
@@ -220,9 +236,14 @@ def write(res: dict, out: Path, before: dict | None = None, json_path: Path | No
                                                       if res["planner"].get("untrained") else ""),
          "- peers available: " + ", ".join(f"{k}: {'yes' if not v else 'NO (' + v + ')'}"
                                            for k, v in res["peers_available"].items()), ""]
-    L += ["## Targets (issue 5)", "", "| target | measured | met |", "|---|---|:-:|"]
-    for name, val, ok in targets(res):
-        L.append(f"| {name} | {val} | {'yes' if ok else 'no' if ok is not None else '–'} |")
+    L += ["## Targets (issue 5)", "",
+          "Timing targets are judged on wall time (the issue's figures). The machine was shared with other "
+          "work during this run (load averages above); the planning thread's CPU time (`time.thread_time`, every "
+          "planner here plans on one thread) is shown beside it, since it is far less sensitive to that load.", "",
+          "| target | measured | met (wall) | met (CPU time) |", "|---|---|:-:|:-:|"]
+    yn = lambda ok: "yes" if ok else "no" if ok is not None else "–"
+    for name, val, ok, okc in targets(res, before):
+        L.append(f"| {name} | {val} | {yn(ok)} | {yn(okc)} |")
     L.append("")
     if before is not None:
         L += ["## Before and after the speed work", "",
@@ -230,6 +251,8 @@ def write(res: dict, out: Path, before: dict | None = None, json_path: Path | No
               f"load average {before['machine'].get('load_average_at_start')}. Absolute times of two runs differ "
               "with the machine's load; the last row is normalised within each run.", ""]
         L += _before_after(res, before) + [""]
+    for name, tb in res.get("errors", {}).items():
+        L += [f"## Section '{name}' FAILED", "", "```", tb.strip(), "```", ""]
     if NOTES.is_file():
         L += [NOTES.read_text().strip(), ""]
     prof = res.get("profile")

@@ -126,8 +126,10 @@ def run_suite(scenes, methods: dict, reps: int, warmup: int, reps_of=None, log=p
             for name, fn in methods.items():
                 if reps_of and rep >= reps_of(name, reps):
                     continue
+                c0 = time.thread_time()
                 path, ms, st = fn(scene)
-                res[name][scene.name].add(ms, verify(scene, path), st)
+                cpu = (time.thread_time() - c0) * 1e3
+                res[name][scene.name].add(ms, verify(scene, path), st, cpu)
         if log and (i + 1) % 10 == 0:
             log(f"    {i + 1}/{len(scenes)} scenes")
     return res
@@ -155,6 +157,8 @@ def section_suite(cfg, avail, ours: Ours, scenes, reps, rrt_budgets, log, floor=
             summ.update(success_rate=math.nan, verified=0, returned=0, free=0)
         summ["cold_over_peer"] = pair_ratios(ours_cold, per_scene)
         summ["warm_over_peer"] = pair_ratios(ours_warm, per_scene)
+        summ["cold_over_peer_cpu"] = pair_ratios(ours_cold, per_scene, "cpu")
+        summ["warm_over_peer_cpu"] = pair_ratios(ours_warm, per_scene, "cpu")
         summ["per_scene"] = {s: {"median_ms": median(r.times), "p90_ms": p90(r.times),
                                  "free": sum(c.free for c in r.checks), "runs": len(r.checks),
                                  "ratio": median([c.ratio for c in r.checks if c.free]),
@@ -201,10 +205,10 @@ def section_obstacles(cfg, avail, log) -> dict:
 
 def composer_times(planner, scene, reps: int) -> dict:
     """The Composer alone on the 101² lattice (float32, one thread): exact, and with the planner's cut-off."""
-    from metric_planner_ros.core import planner as core_planner
-    from metric_planner_ros.core.fastfield import compose_tables, lattice_tiles
     if not getattr(planner, "_fast", False):
         return {}
+    from metric_planner_ros.core import planner as core_planner
+    from metric_planner_ros.core.fastfield import compose_tables, lattice_tiles
     tab = planner._tables(scene, scene.goal)
     xs = np.linspace(scene.bounds[0], scene.bounds[1], 101)
     ys = np.linspace(scene.bounds[2], scene.bounds[3], 101)
@@ -288,24 +292,27 @@ def run(cfg: Config, log=print) -> dict:
     results["planner"] = {k: getattr(ours.planner, k) for k in ours.planner.OPTIONS}
     results["planner"]["weights"] = ours.planner.meta.get("source", "?")
     results["planner"]["untrained"] = bool(ours.planner.meta.get("untrained", False))
+    def section(name, fn):
+        log(f"{name} ...")
+        try:
+            results[name] = fn()
+        except Exception as e:  # noqa: BLE001 - one failing section must not lose the others
+            import traceback
+            results.setdefault("errors", {})[name] = traceback.format_exc()
+            log(f"    {name} FAILED: {type(e).__name__}: {e}")
+
     if cfg.profile:
-        log("profile (pyinstrument) ...")
-        results["profile"] = section_profile(cfg, log)
-    log("paper suite ...")
-    results["paper"] = section_suite(cfg, avail, ours, workloads.paper(cfg.paper_scenes), cfg.paper_reps,
-                                     cfg.rrtstar_budgets, log, floor=True)
-    log("random suite ...")
-    results["random"] = section_suite(cfg, avail, ours, workloads.random(cfg.random_scenes), cfg.random_reps,
-                                      cfg.rrtstar_random, log)
+        section("profile", lambda: section_profile(cfg, log))
+    section("paper", lambda: section_suite(cfg, avail, ours, workloads.paper(cfg.paper_scenes), cfg.paper_reps,
+                                           cfg.rrtstar_budgets, log, floor=True))
+    section("random", lambda: section_suite(cfg, avail, ours, workloads.random(cfg.random_scenes),
+                                            cfg.random_reps, cfg.rrtstar_random, log))
     if cfg.scaling:
-        log("grid-size series ...")
-        results["grid"] = section_grid(cfg, avail, log)
-        log("obstacle-count series ...")
-        results["obstacles"] = section_obstacles(cfg, avail, log)
+        section("grid", lambda: section_grid(cfg, avail, log))
+        section("obstacles", lambda: section_obstacles(cfg, avail, log))
     if cfg.ros:
-        log("ROS ~/make_plan round trip and memory ...")
         from . import ros_bench
-        results["ros"] = ros_bench.run(cfg, log)
+        section("ros", lambda: ros_bench.run(cfg, log))
     results["machine"]["load_average_at_end"] = [round(x, 2) for x in __import__("os").getloadavg()]
     results["wall_s"] = time.perf_counter() - t_start
     return results

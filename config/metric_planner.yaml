@@ -26,3 +26,12 @@ metric_planner:
     # Relative paths are tried against the working directory, then the package share directory
     # (e.g. "config/scenes/train.yaml").
     default_scene: ""
+    # Limits (input over a limit is refused with reason LIMIT_EXCEEDED):
+    # most obstacle discs held,
+    max_obstacles: 256
+    # most lattice cells grid_size^2,
+    max_grid_cells: 160801
+    # most metric_field ellipses per message,
+    max_field_markers: 10201
+    # and the planning-time budget in seconds (requests estimated to exceed it are refused).
+    max_planning_time: 2.0

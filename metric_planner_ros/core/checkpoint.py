@@ -112,8 +112,9 @@ def load_checkpoint(path: str | Path) -> tuple[MetricNet, dict[str, Any]]:
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        raise CheckpointError(f"checkpoint {path}: refused, it holds objects other than tensors and "
-                              f"plain containers (weights_only load): {str(e).splitlines()[0]}") from None
+        first = (str(e).splitlines() or [type(e).__name__])[0][:300]
+        raise CheckpointError(f"checkpoint {path}: refused by the weights-only loader (not only tensors and plain "
+                              f"containers; nothing in it was executed): {first}") from None
     except Exception as e:  # truncated / not a torch file
         raise CheckpointError(f"checkpoint {path}: unreadable ({type(e).__name__}: "
                               f"{' '.join(str(e).split())[:300]})") from None

@@ -163,6 +163,7 @@ class _Prepared:
         self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
         self.tables = tables          # fastfield.SlotTables of the scene (stock MetricNet), else None
         self.trees: dict[int, tuple] = {}   # goal node -> (dist, pred) of Dijkstra from the goal
+        self.goal_node = None         # (entry node of the goal,) once computed
 
 
 class MetricPlanner:
@@ -462,7 +463,9 @@ class MetricPlanner:
         timings = {"field": prep.t_field, "graph": prep.t_graph}
         t0 = time.perf_counter()
         s_node = self._entry_node(lat, start, discs)
-        t_node = self._entry_node(lat, goal, discs)
+        if prep.goal_node is None:          # the goal is part of the cache key: its entry node is too
+            prep.goal_node = (self._entry_node(lat, goal, discs),)
+        t_node = prep.goal_node[0]
         grid_path = None
         if s_node is not None and t_node is not None:
             # edge costs and the guard are symmetric, so one Dijkstra tree from the goal answers every
@@ -488,7 +491,7 @@ class MetricPlanner:
         metric = functools.lru_cache(maxsize=1)(lambda: self.metric_fn(scene, goal))   # torch fallback only
         cost_grid = self._exact_cost(prep, metric, grid_path)
         path, cost, refined = grid_path, cost_grid, False
-        clear_grid = polyline_clearance(grid_path, discs)
+        clear_grid = math.inf if self.guard else polyline_clearance(grid_path, discs)   # used without the guard
         if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
             cand = self._refine(lat, prep, grid_path, discs if self.guard else np.zeros((0, 3)))
             if cand is not None:

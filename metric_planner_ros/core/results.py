@@ -283,6 +283,47 @@ def section_sparse(runs) -> list[str]:
     return lines
 
 
+COMPONENT_GROUPS = {
+    "paper": "paper recipe (literal)",
+    "paper_margin15": "paper + positives planned with margin 0.15 (3× noise)",
+    "default": "**default recipe** (all fixes)",
+    "dflt_white": "default − smooth noise − projection (white noise as the paper)",
+    "dflt_noproj": "default − projection (smooth noise kept)",
+    "dflt_whiteproj": "default − smooth noise (white noise, projected)",
+    "dflt_margin15": "default with margin-0.15 positives instead of projection",
+    "dflt_ratio": "default − log-ratio loss (paper's ratio loss)",
+    "dflt_nobarrier": "default − barrier supervision",
+    "dflt_nofree": "default − near-identity supervision",
+    "dflt_nosup": "default − both supervisions",
+    "dflt_sharp": "default with a steeper barrier target (≥ 19 inside 0.92 r, ≥ 3 at the rim)",
+}
+
+
+def section_components(runs, suite: str = "validation") -> list[str]:
+    """Recipe design measurements: every variant on the validation suite + training-scene diagnostics."""
+    lines = [f"| variant | seeds | guarded success | metric-only success | median length ratio g / m "
+             f"| metric min clearance | separation ≥ 1e3 (crossing scenes) | barrier edge ρ/r | noisy positives in a disc "
+             f"| free-space median ‖H‖ |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for g, label in COMPONENT_GROUPS.items():
+        if g not in runs:
+            continue
+        seeds = sorted(runs[g])
+        ev = [runs[g][s] for s in seeds]
+        sg = [e["suites"][suite]["guarded"]["summary"] for e in ev]
+        sm = [e["suites"][suite]["metric"]["summary"] for e in ev]
+        diag = [e["meta"].get("diagnostics") or {} for e in ev]
+        edge = [statistics.median([d["edge_median"] for d in x["discs"]]) for x in diag if x.get("discs")]
+        free = [x.get("free_median_H") for x in diag]
+        pen = [(e["meta"].get("train_stats") or {}).get("pos_penetrating_used") for e in ev]
+        j = lambda ss, k1, k2: " ".join(f"{x[k1]}/{x[k2]}" for x in ss)
+        lines.append(f"| {label} | {len(seeds)} | {j(sg, 'success', 'feasible')} | {j(sm, 'success', 'feasible')} "
+                     f"| {_span([x['median_length_ratio'] for x in sg])} / {_span([x['median_length_ratio'] for x in sm])} "
+                     f"| {_span([x['min_clearance'] for x in sm], fc)} "
+                     f"| {j(sg, 'crossing_sep_ge_1e3', 'crossing_scenes')} | {_span(edge, lambda v: f'{v:.2f}')} "
+                     f"| {_span(pen, lambda v: f'{v:.2f}')} | {_span(free, lambda v: f'{v:.3f}')} |")
+    return lines
+
+
 def section_corridor(ev, runs) -> list[str]:
     res = ev["suites"]["corridor"]
     gaps = list(res["guarded"].get("corridor", {}).keys())
@@ -336,6 +377,10 @@ def build_markdown(ev, runs, figures: list[str], wall_s: float, command: str, me
           f"Shipped model: `metric_planner_ros/weights/default.pt` — recipe `{meta.get('recipe')}`, seed "
           f"{meta.get('seed')}, {meta.get('epochs')} epochs, trained in {meta.get('wall_time_s')} s; chosen on the "
           "validation suite by the rule in [TRAINING.md](TRAINING.md#selection-rule).", "",
+          f"Planner/evaluation code version `{meta.get('_version')}`; the stored seed runs were evaluated with "
+          f"{', '.join(f'`{v}`' for v in meta.get('_run_versions', [])) or '–'}"
+          f"{' (the same code)' if meta.get('_run_versions') == [meta.get('_version')] else ' (NOT the same code: rerun the stored evaluations)'}.",
+          "",
           "## Definitions", "",
           "* **success**: the planner's start→goal path is collision-free against the exact discs (clearance > 0). "
           "Success is always shown with the length ratio beside it.",
@@ -371,6 +416,12 @@ def build_markdown(ev, runs, figures: list[str], wall_s: float, command: str, me
           "`docs/results/summary.csv`.", ""]
     groups = [g for g in ("paper", "default", "paper_noframe", "default_noframe", "paper_topk6", "default_topk6")]
     L += _group_seed_table(runs, groups, ("paper", "stress", "random", "corridor", "validation"), labels)
+    L += ["", "## Recipe components (validation suite — the design measurements of docs/TRAINING.md)", "",
+          "Barrier edge: median over rays round each training-scene disc of the ρ/r where nᵀHn falls to 1 above its "
+          "level at 1.5–2 r (1.0 = exactly at the rim). Noisy positives in a disc: fraction of the positive paths the "
+          "loss actually sees (after projection) that enter a disc, averaged over epochs. Free-space ‖H‖: median "
+          "Frobenius norm of H farther than 0.1 from every disc (0 = Euclidean metric).", ""]
+    L += section_components(runs)
     L += ["", "## Corridor test", ""]
     L += section_corridor(ev, runs)
     L += ["", "## Separation where the straight segment crosses a disc", ""]
@@ -440,9 +491,24 @@ def run_results(out_md: Path, runs_dir: Path, fig_dir: Path, checkpoint=None, co
                                              evals={s: ev["suites"][s]["guarded"] for s in ("paper", "random")},
                                              paper_numbers=PAPER_BATCH, extra_histories=hist)]
     wall = time.perf_counter() - t0
+    meta = dict(meta, _version=planner_version(),
+                _run_versions=sorted({e.get("planner_version", "unknown") for g in runs.values() for e in g.values()}))
     md = build_markdown(ev, runs, figs, wall, command, meta)
     out_md.write_text(md)
     return out_md
+
+
+def planner_version() -> str:
+    """Short SHA-256 over the sources that determine evaluation results (planner and evaluation code)."""
+    import hashlib
+    h = hashlib.sha256()
+    core = Path(__file__).resolve().parent
+    for name in ("planner.py", "fastfield.py", "fastrefine.py", "geometry.py", "exact.py", "cost.py", "lie.py",
+                 "model.py", "evaluate.py"):
+        p = core / name
+        if p.is_file():
+            h.update(name.encode() + p.read_bytes())
+    return h.hexdigest()[:12]
 
 
 RUN_META_KEYS = ("recipe", "seed", "epochs", "wall_time_s", "data_time_s", "final", "diagnostics", "train_config",
@@ -466,6 +532,7 @@ def store_run(checkpoint: str | Path, name: str, runs_dir: Path, copy_history: b
     ev["meta"] = {k: meta.get(k) for k in RUN_META_KEYS}
     ev["meta"]["diagnostics_v"] = 2
     ev["eval_wall_s"] = round(time.perf_counter() - t0, 1)
+    ev["planner_version"] = planner_version()
     hist = Path(checkpoint).with_suffix(".csv")
     if hist.is_file():
         from .train import read_history

@@ -32,6 +32,8 @@ _TYPE_NAMES = {getattr(Marker, n): n for n in (
     'POINTS', 'TEXT_VIEW_FACING', 'MESH_RESOURCE', 'TRIANGLE_LIST', 'ARROW_STRIP')}
 
 OBSTACLE_HEIGHT = 0.2       # visual height (m) of obstacle cylinders we publish
+MAX_COORDINATE = 1e6        # |x|, |y| and radius of a disc beyond 1000 km are refused (the lattice arithmetic
+                            # overflows for coordinates near 1e308; nothing real is that far)
 FIELD_THICKNESS = 0.01      # scale.z of metric-field ellipses
 FIELD_MIN_FRACTION = 0.08   # smallest ellipse axis, as a fraction of the sample spacing
 FIELD_MAX_FRACTION = 0.95   # largest ellipse axis, as a fraction of the sample spacing
@@ -79,7 +81,8 @@ def apply_marker_array(discs: Mapping[tuple[str, int], tuple[float, float, float
 
     Returns ``(new_discs, warnings)``; ``discs`` is not modified. Raises InputError (and the
     whole message is rejected) on an empty array, a non-finite position or scale, a radius
-    <= 0 or an ADD marker in a frame other than ``global_frame``.
+    <= 0, a position or radius beyond ``MAX_COORDINATE`` or an ADD marker in a frame other
+    than ``global_frame``.
     """
     if len(msg.markers) == 0:
         raise InputError('empty MarkerArray: no obstacle changes (send a DELETEALL marker to clear)')
@@ -111,6 +114,10 @@ def apply_marker_array(discs: Mapping[tuple[str, int], tuple[float, float, float
             radius = s.x / 2.0
             if radius <= 0.0:
                 problems.append(f'{label}: radius scale.x/2 = {radius:g} must be > 0')
+                continue
+            if max(abs(p.x), abs(p.y), radius) > MAX_COORDINATE:
+                problems.append(f'{label}: position ({p.x:g}, {p.y:g}) or radius {radius:g} beyond '
+                                f'{MAX_COORDINATE:g} m')
                 continue
             if abs(s.y - s.x) > 1e-6 * max(1.0, abs(s.x)):
                 warnings.append(f'{label}: scale.y {s.y:g} != scale.x {s.x:g}; using radius scale.x/2')

@@ -57,7 +57,7 @@ LIMIT_EXCEEDED = 'LIMIT_EXCEEDED'
 # leading DELETEALL): the work of reading a message is bounded before it is looked at.
 MARKERS_PER_OBSTACLE = 4
 MAX_SCENE_FILE_BYTES = 1 << 20     # default_scene files larger than 1 MiB are refused
-MAX_COORDINATE = 1e6               # bounds beyond +-1000 km are refused (the lattice arithmetic overflows long before 1e308)
+MAX_COORDINATE = conv.MAX_COORDINATE   # bounds and scene discs beyond +-1000 km are refused
 MIN_MAP_SPAN = 1e-3                # a map narrower than 1 mm is refused
 REVISION_HISTORY = 4096            # scene revisions kept for scene_at() (tests, post-mortems)
 
@@ -362,8 +362,9 @@ class MetricPlannerNode(Node):
         options = {k: cfg[k] for k in PLANNER_OPTIONS}
         if cfg['checkpoint']:
             path = resolve_data_path(cfg['checkpoint'])
-            if not path.is_file():
-                raise ConfigError(f"checkpoint '{cfg['checkpoint']}' not found")
+            if not path.is_file():   # directories, devices (/dev/zero) and FIFOs are never opened
+                raise ConfigError(f"checkpoint '{cfg['checkpoint']}' " +
+                                  ('not found' if not path.exists() else 'is not a regular file'))
             return MetricPlanner.load(str(path), **options)
         return MetricPlanner.load(None, **options)
 
@@ -373,6 +374,10 @@ class MetricPlannerNode(Node):
         resolved = resolve_data_path(path)
         # SceneError (a ValueError) names the file and problems; the size cap bounds the parse
         scene = load_scene(resolved, max_bytes=MAX_SCENE_FILE_BYTES)
+        far = [i for i, (x, y, r) in enumerate(scene.obstacles) if max(abs(x), abs(y), r) > MAX_COORDINATE]
+        if far:
+            raise ConfigError(f"scene '{scene.name}' ({resolved}): obstacle(s) {far[:10]} have a position or radius "
+                              f"beyond {MAX_COORDINATE:g} m")
         b = [float(v) for v in scene.bounds]
         if b != self._cfg['bounds']:
             self.get_logger().warning(

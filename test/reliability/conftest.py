@@ -27,6 +27,7 @@ import fuzz_profiles  # noqa: E402,F401 - registers the hypothesis profiles
 
 def pytest_configure(config):
     config.addinivalue_line('markers', 'load: the reliability load test (part of the default run, < 2 min)')
+    config.addinivalue_line('markers', 'figures: writes the figures quoted in docs/RELIABILITY.md (see results.py)')
 
 
 @pytest.fixture(scope='module')

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 from hypothesis import strategies as st
@@ -115,6 +116,8 @@ def apply_markers_reference(discs: dict, msg: MarkerArray, frame: str):
             p, s = m.pose.position, m.scale
             if not all(math.isfinite(v) for v in (p.x, p.y, p.z, s.x, s.y, s.z)) or s.x / 2.0 <= 0:
                 return None
+            if max(abs(p.x), abs(p.y), s.x / 2.0) > 1e6:     # README: positions and radii within 1000 km
+                return None
             out[(m.ns, m.id)] = (p.x, p.y, s.x / 2.0)
         else:
             return None
@@ -122,8 +125,20 @@ def apply_markers_reference(discs: dict, msg: MarkerArray, frame: str):
 
 
 # ------------------------------------------------------------------------------ recorder
+class FieldSummary:
+    """What a test needs of a published metric_field (the message itself is not kept: at 10k
+    markers each, keeping every field of a long fuzz run took tens of GB)."""
+
+    def __init__(self, msg: MarkerArray):
+        self.n_markers = len(msg.markers)
+        self.ok = field_ok(msg)
+
+
 class Recorder:
-    """Records what a node publishes (in-process, so nothing is lost to QoS) and still publishes it."""
+    """Records what a node publishes (in-process, so nothing is lost to QoS) and still publishes it.
+
+    Diagnostics are kept as dicts, plans as messages, metric fields as FieldSummary only.
+    """
 
     def __init__(self, node: MetricPlannerNode):
         self.lock = threading.Lock()
@@ -134,9 +149,15 @@ class Recorder:
             pub = getattr(node, attr)
             original = pub.publish
 
-            def publish(msg, _orig=original, _store=store, _diag=(attr == '_diag_pub')):
+            def publish(msg, _orig=original, _store=store, _kind=attr):
+                if _kind == '_diag_pub':
+                    item = {kv.key: kv.value for kv in msg.status[0].values}
+                elif _kind == '_field_pub':
+                    item = FieldSummary(msg)
+                else:
+                    item = msg
                 with self.lock:
-                    _store.append({kv.key: kv.value for kv in msg.status[0].values} if _diag else msg)
+                    _store.append(item)
                 _orig(msg)
             pub.publish = publish
 
@@ -202,3 +223,25 @@ def field_ok(msg: MarkerArray) -> bool:
 
 def path_of(msg) -> np.ndarray:
     return conv.path_from_msg(msg)
+
+
+def call_make_plan(client, rec: Recorder, start, goal, tolerance=0.0, timeout=20.0):
+    """Call ~/make_plan and return (path, the diagnostics of *this* answer, latency s).
+
+    The answer's diagnostics are found by source and start point (the node formats the start it
+    was asked for), so concurrent inputs and requests cannot be confused with it.
+    """
+    from nav_msgs.srv import GetPlan
+    req = GetPlan.Request(start=conv.xy_to_pose_stamped(*start, 'map'), goal=conv.xy_to_pose_stamped(*goal, 'map'),
+                          tolerance=float(tolerance))
+    key = conv.format_xy(start)
+    mark = rec.mark()
+    done = threading.Event()
+    t0 = time.perf_counter()
+    future = client.call_async(req)
+    future.add_done_callback(lambda _f: done.set())
+    assert done.wait(timeout), 'no answer from ~/make_plan'
+    latency = time.perf_counter() - t0
+    diags = rec.since(mark)[0]
+    diag = next(d for d in diags if d['source'] == 'make_plan' and d.get('start') == key)
+    return path_of(future.result().plan), diag, latency

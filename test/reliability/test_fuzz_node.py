@@ -30,7 +30,7 @@ from metric_planner_ros.core.scene import Scene, SceneError
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.node import LIMIT_PARAMS, MARKERS_PER_OBSTACLE, PARAMETERS, MetricPlannerNode
 from reliability_support import (REFUSALS, apply_markers_reference, check_failed_answer, check_verified_path,
-                                 field_ok, float32_tolerance, make_node, marker_arrays, path_of, pose_stamped,
+                                 float32_tolerance, make_node, marker_arrays, path_of, pose_stamped,
                                  unwrapped)
 
 TRAIN = [[0.0, 0.0, 0.3], [0.5, 0.5, 0.3]]
@@ -92,7 +92,7 @@ def check_topic_answer(before, after, diags, plans, fields, label):
         check_verified_path(path, after['start'], after['goal'], list(after['discs'].values()),
                             after['cfg']['bounds'], after['cfg']['robot_radius'], what=label)
         assert math.isfinite(float(diag['cost'])) and float(diag['clearance']) > 0
-        assert len(fields) <= 1 and all(field_ok(f) for f in fields)
+        assert len(fields) <= 1 and all(f.ok for f in fields)
     else:
         check_failed_answer(diag, path, label)
     refused = diag['reason'] in REFUSALS or (diag['success'] == 'false' and after['revision'] == before['revision'])
@@ -279,10 +279,10 @@ def test_fuzzed_parameter_values(fz, changes, atomically):
         assert np.array_equal(np.atleast_1d(value), np.atleast_1d(after['cfg'][name])) if name == 'bounds' \
             else value == after['cfg'][name], name
     scene_changed = {k for k in PARAMETERS if k not in LIMIT_PARAMS and after['cfg'][k] != before['cfg'][k]}
-    if not scene_changed:
-        assert after['revision'] == before['revision'] and not plans
+    if after['revision'] == before['revision']:          # only limits changed (or nothing did)
+        assert not scene_changed and not plans
         return
-    assert after['revision'] > before['revision'] and diags and plans
+    assert diags and len(plans) == after['revision'] - before['revision']    # one replan per committed change
     diag, path = diags[-1], path_of(plans[-1])
     assert diag['scene_revision'] == str(after['revision'])
     if diag['success'] == 'true':
@@ -295,11 +295,12 @@ def test_fuzzed_parameter_values(fz, changes, atomically):
 # ---------------------------------------------------------------------------------- default_scene files
 @fuzz(30)
 @given(d=st.fixed_dictionaries({'name': st.sampled_from(['s', '', 5]),
-                                'start': st.lists(st.one_of(st.floats(-2, 2), st.just(math.nan)), min_size=1,
-                                                  max_size=3),
-                                'goal': st.lists(st.floats(-2, 2), min_size=2, max_size=2)},
-                               optional={'obstacles': st.lists(st.lists(st.floats(-2, 2), min_size=2, max_size=4),
-                                                               max_size=5),
+                                'start': st.one_of(st.lists(st.floats(-1.4, 1.4), min_size=2, max_size=2),
+                                                   st.lists(st.one_of(st.floats(-2, 2), st.just(math.nan)), min_size=1,
+                                                            max_size=3)),
+                                'goal': st.lists(st.floats(-1.6, 1.6), min_size=2, max_size=2)},
+                               optional={'obstacles': st.lists(st.lists(st.floats(-2, 2), min_size=3, max_size=3)
+                                                               | st.lists(st.floats(-2, 2), max_size=4), max_size=5),
                                          'bounds': st.lists(st.floats(-3, 3), min_size=4, max_size=4),
                                          'colour': st.just('red')}))
 def test_fuzzed_default_scene_files(fz, tmp_path_factory, d):
@@ -315,6 +316,7 @@ def test_fuzzed_default_scene_files(fz, tmp_path_factory, d):
         valid = True
     except SceneError:
         valid = False
+    note('default_scene: ' + ('accepted' if res.successful else 'refused'))
     assert res.successful == valid, res.reason
     if not res.successful:
         assert 'default_scene' in res.reason and after == before

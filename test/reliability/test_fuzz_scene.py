@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 import yaml
-from hypothesis import given
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 from fuzz_profiles import fuzz
@@ -38,6 +38,26 @@ scene_dicts = st.fixed_dictionaries(
                   'extra': yaml_values})
 
 
+
+@st.composite
+def near_valid_dicts(draw):
+    """A valid scene with 0-2 of its fields (or one obstacle row) replaced by hostile values."""
+    inside = st.floats(-1.5, 1.5)
+    d = {'name': draw(st.text(min_size=1, max_size=8)), 'bounds': [-1.5, 1.5, -1.5, 1.5],
+         'start': [draw(inside), draw(inside)], 'goal': [draw(inside), draw(inside)],
+         'obstacles': draw(st.lists(st.tuples(inside, inside, st.floats(0.01, 0.5)).map(list), max_size=5))}
+    for key in draw(st.lists(st.sampled_from(['name', 'bounds', 'start', 'goal', 'obstacles', 'row', 'extra']),
+                             max_size=2, unique=True)):
+        if key == 'row' and d['obstacles']:
+            d['obstacles'][draw(st.integers(0, len(d['obstacles']) - 1))] = draw(rows)
+        elif key == 'extra':
+            d[draw(st.text(max_size=5))] = draw(yaml_values)
+        elif key != 'row':
+            d[key] = draw(st.one_of(points, yaml_values) if key != 'obstacles' else st.one_of(st.lists(rows, max_size=4),
+                                                                                           yaml_values))
+    return d
+
+
 def check_scene(s: Scene) -> None:
     """A Scene that was built satisfies every invariant the README promises."""
     b = np.asarray(s.bounds, float)
@@ -55,19 +75,21 @@ def check_error(e: SceneError) -> None:
 
 
 @FUZZ
-@given(d=st.one_of(scene_dicts, yaml_values))
+@given(d=st.one_of(near_valid_dicts(), near_valid_dicts(), scene_dicts, yaml_values))
 def test_from_dict_returns_a_valid_scene_or_a_scene_error(d):
     try:
         s = Scene.from_dict(d)
     except SceneError as e:
         check_error(e)
+        event('refused: ' + ', '.join(sorted({p.code for p in e.problems})))
     else:
+        event('valid scene')
         check_scene(s)
         assert Scene.from_dict(s.to_dict()).to_dict() == s.to_dict()     # round trip
 
 
 @FUZZ
-@given(d=scene_dicts)
+@given(d=st.one_of(near_valid_dicts(), scene_dicts))
 def test_yaml_text_of_a_fuzzed_scene_loads_or_is_refused(tmp_path_factory, d):
     path = tmp_path_factory.mktemp('fz') / 's.yaml'
     try:
@@ -76,8 +98,10 @@ def test_yaml_text_of_a_fuzzed_scene_loads_or_is_refused(tmp_path_factory, d):
         return   # not representable as YAML text
     try:
         check_scene(load_scene(path))
+        event('valid scene')
     except SceneError as e:
         check_error(e)
+        event('refused')
 
 
 @FUZZ
@@ -89,8 +113,10 @@ def test_mangled_bytes_of_a_good_file_load_or_are_refused(tmp_path_factory, cut,
     path.write_bytes(data)
     try:
         check_scene(load_scene(path))
+        event('valid scene')
     except SceneError as e:
         check_error(e)
+        event('refused: ' + ', '.join(sorted({p.code for p in e.problems})))
 
 
 def _bomb(levels=8):

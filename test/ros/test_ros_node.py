@@ -227,6 +227,8 @@ def test_field_is_recomputed_only_when_scene_or_goal_changes(harness, monkeypatc
     monkeypatch.setattr(harness.node.planner, 'metric_field', lambda *a, **k: calls.append(1) or original(*a, **k))
     n_fields = len(harness.fields)
     harness.send_start(-1.0, 0.5)
+    # the field is published after the plan, so it may arrive a little later than the plan
+    wait_for(lambda: len(harness.fields) > n_fields, what='the republished metric field')
     assert calls == [] and len(harness.fields) == n_fields + 1   # republished, not recomputed
     harness.send_goal(1.0, -0.5)
     assert len(calls) == 1
