@@ -135,6 +135,7 @@ def plot(res: dict, path: Path) -> bool:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        import matplotlib.ticker
     except Exception:  # noqa: BLE001
         return False
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -147,6 +148,7 @@ def plot(res: dict, path: Path) -> bool:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xticks(g["sizes"], [f"{n}²" for n in g["sizes"]])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.set_xlabel(f"grid ({g['scene']})")
         ax.set_ylabel("median wall time per plan (ms)")
         ax.set_title("time vs grid size")
@@ -169,6 +171,7 @@ def plot(res: dict, path: Path) -> bool:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xticks(o["counts"], [str(k) for k in o["counts"]])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.set_xlabel("discs (r = 0.1), 101² grid")
         ax.set_title("time vs obstacle count")
         ax.grid(True, which="both", alpha=0.3)

@@ -329,7 +329,15 @@ def main(argv=None) -> int:
     ap.add_argument("--no-ros", action="store_true")
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--mem-requests", type=int, default=None, help="plan requests for the memory test (0: skip)")
+    ap.add_argument("--render", default=None, metavar="JSON",
+                    help="only re-render --out from the raw results of an earlier run (no measuring)")
     args = ap.parse_args(argv)
+    if args.render:
+        results = json.loads(Path(args.render).read_text())
+        before = json.loads(Path(args.before).read_text()) if args.before else None
+        report.write(results, Path(args.out), before=before, json_path=Path(args.render))
+        print(f"rendered {args.out} from {args.render}", file=sys.stderr)
+        return 0
     cfg = Config.tiny() if args.tiny else Config.quick() if args.quick else Config()
     cfg.checkpoint = args.checkpoint
     if args.no_ros:
