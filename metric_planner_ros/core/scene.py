@@ -263,7 +263,8 @@ class Scene:
                 f"goal={self.goal.tolist()}, obstacles={self.obstacles.tolist()})")
 
 
-def _dump(data: Any) -> str:
+def dump_yaml(data: Any) -> str:
+    """YAML text in the scene-file style: lists of numbers on one line, keys in order."""
     class _Flow(yaml.SafeDumper):
         pass
 
@@ -345,7 +346,7 @@ def load_scene(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> Scene:
 
 def save_scene(scene: Scene, path: str | Path) -> None:
     """Write one scene in the YAML form."""
-    Path(path).write_text(_dump(scene.to_dict()))
+    Path(path).write_text(dump_yaml(scene.to_dict()))
 
 
 def load_suite(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> list[Scene]:
@@ -373,7 +374,7 @@ def scenes_from_dicts(items: Iterable[Any], context: str = "suite") -> list[Scen
 
 def save_suite(scenes: Iterable[Scene], path: str | Path, header: str = "") -> None:
     """Write a suite file, with an optional comment header."""
-    text = _dump({"scenes": [s.to_dict() for s in scenes]})
+    text = dump_yaml({"scenes": [s.to_dict() for s in scenes]})
     if header:
         text = "".join(f"# {line}\n" for line in header.splitlines()) + text
     Path(path).write_text(text)

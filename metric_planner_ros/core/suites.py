@@ -31,6 +31,8 @@ from typing import Iterable, Sequence
 import numpy as np
 import yaml
 
+from .scene import dump_yaml
+
 __all__ = [
     "SCENE_KEYS", "DEFAULT_BOUNDS", "DEFAULT_START", "DEFAULT_GOAL", "NAMED_SUITES",
     "random_suite", "corridor_suite", "validation_suite", "load_named_suite", "load_suite_file",
@@ -208,23 +210,11 @@ def load_named_suite(name: str) -> list[dict]:
     raise ValueError(f"unknown suite {name!r}; known suites: {', '.join(NAMED_SUITES)} (or a path to a .yaml file)")
 
 
-def _dump(data) -> str:
-    class _Flow(yaml.SafeDumper):
-        pass
-
-    def _list(dumper, seq):
-        flow = all(isinstance(v, (int, float)) for v in seq)
-        return dumper.represent_sequence("tag:yaml.org,2002:seq", seq, flow_style=flow)
-
-    _Flow.add_representer(list, _list)
-    return yaml.dump(data, Dumper=_Flow, sort_keys=False, default_flow_style=False)
-
-
 def write_suite(path: str | Path, scenes: Iterable[dict], header: str = "") -> Path:
     """Write ``scenes: [...]`` to path, each header line as a ``#`` comment on top."""
     path = Path(path)
     scenes = [_check_keys(s, f"scene {i}") for i, s in enumerate(scenes)]
-    text = _dump({"scenes": scenes})
+    text = dump_yaml({"scenes": scenes})
     if header:
         text = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines()) + text
     path.parent.mkdir(parents=True, exist_ok=True)
