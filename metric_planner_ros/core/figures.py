@@ -45,7 +45,7 @@ def _draw_discs(ax, scene, **kw):
                             edgecolor="#b00000", lw=1.2, zorder=3))
 
 
-def _draw_ellipses(ax, planner, scene, n: int = 21, extent=(-1.5, 1.5)):
+def _draw_ellipses(ax, planner, scene, n: int = 29, extent=(-1.5, 1.5)):
     """Metric ellipses on an n x n lattice; semi-axes ~ 1/sqrt(eigenvalue) (long axis = cheapest)."""
     from matplotlib.collections import EllipseCollection
     xs = np.linspace(extent[0], extent[1], n)
@@ -85,13 +85,22 @@ def _frame(ax, scene, title):
 def fig_metric_ellipses(planner, out: Path) -> Path:
     plt = _plt()
     scenes = _paper_scenes()
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.4), constrained_layout=True)
+    fig, axes = plt.subplots(1, 5, figsize=(20, 4.4), constrained_layout=True)
     im = None
     for ax, name in zip(axes, ELLIPSE_SCENES):
         s = scenes[name]
         im = _draw_ellipses(ax, planner, s)
         _draw_discs(ax, s, alpha=0.25)
         _frame(ax, s, ELLIPSE_TITLES[name])
+    s = scenes["1obs_centre"]                                   # zoom on the rim of the 1-obstacle scene
+    ax = axes[-1]
+    _draw_ellipses(ax, planner, s, n=27, extent=(-0.5, 0.5))
+    _draw_discs(ax, s, alpha=0.2)
+    ax.set_xlim(-0.5, 0.5)
+    ax.set_ylim(-0.5, 0.5)
+    ax.set_aspect("equal")
+    ax.set_title("1 obstacle, zoom on the rim", fontsize=10)
+    ax.tick_params(labelsize=7)
     cb = fig.colorbar(im, ax=axes, shrink=0.85, pad=0.01)
     cb.set_label("log10 largest eigenvalue of G", fontsize=8)
     fig.suptitle("Learned metric G(s): ellipse semi-axes ∝ 1/sqrt(eigenvalue), long axis = cheapest direction",
@@ -156,10 +165,11 @@ def fig_training_loss(histories: dict[str, list[dict]], out: Path, epochs_per_st
         ax.set_title(t, fontsize=10)
         ax.set_xlabel("epoch")
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=8)
-    ymax = axes[0].get_ylim()[1]
-    for i, (lo, hi) in enumerate(zip([0] + bounds, bounds + [int(any_hist[-1]["epoch"])])):
-        axes[0].text(0.5 * (lo + hi), ymax, f"stage {i + 1}", ha="center", va="top", fontsize=8)
+    axes[0].legend(fontsize=8, loc="center right")
+    for ax in axes:
+        for i, (lo, hi) in enumerate(zip([0] + bounds, bounds + [int(any_hist[-1]["epoch"])])):
+            ax.text(0.5 * (lo + hi), 0.985, f"stage {i + 1}", ha="center", va="top", fontsize=8,
+                    transform=ax.get_xaxis_transform())
     fig.suptitle("Training: staircase curriculum (dotted lines = stage boundaries), log scale", fontsize=11)
     p = out / "training_loss.png"
     fig.savefig(p, dpi=110)
@@ -186,7 +196,8 @@ def fig_frame_params(model, out: Path) -> Path:
         axes[0].bar(x + (k - (len(labels) - 1) / 2) * w, dth[k], w, label=lab)
         axes[1].bar(x + (k - (len(labels) - 1) / 2) * w, ds[k] - 1.0, w, bottom=1.0, label=lab)
     gens = ("iso", "aniso", "shear")
-    for ax, t in zip(axes, ("per-slot angular offset Δθ_i (rad)", "per-slot range modulator Δs_i")):
+    for ax, t in zip(axes, ("per-slot angular offset Δθ_i (rad; no effect on iso slots)",
+                            "per-slot range modulator Δs_i (log scale)")):
         ax.set_xticks(x)
         ax.set_xticklabels([f"{i}\n{gens[i % 3]}" for i in range(n)], fontsize=8)
         ax.set_xlabel("slot (generator)")
@@ -194,11 +205,11 @@ def fig_frame_params(model, out: Path) -> Path:
         ax.grid(alpha=0.3, axis="y")
     axes[0].axhline(math.pi / 6, color="k", ls=":", lw=1)
     axes[0].axhline(-math.pi / 6, color="k", ls=":", lw=1)
-    axes[0].set_ylim(-0.6, 0.6)
+    axes[0].set_ylim(-0.78, 0.62)
     axes[1].axhline(1.0, color="k", lw=0.8)
     axes[1].set_yscale("log", base=2)
     axes[1].set_ylim(0.45, 2.2)
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=8, loc="lower left", ncol=3)
     fig.suptitle("Frame parameters learned by the Router on the training scene (bounds dotted: ±π/6; Δs ∈ [0.5, 2])",
                  fontsize=11)
     p = out / "frame_params.png"
@@ -307,7 +318,7 @@ def make_figures(out: str | Path, checkpoint: str | Path | None = None, history:
     hist_path = Path(history) if history else (Path(checkpoint).with_suffix(".csv") if checkpoint
                                                 else SHIPPED.with_suffix(".csv"))
     if hist_path.is_file():
-        hists = {"shipped model": read_history(hist_path)}
+        hists = {"shipped model (default recipe: log-ratio loss + supervision)": read_history(hist_path)}
         for label, p in (extra_histories or {}).items():
             if Path(p).is_file():
                 hists[label] = read_history(p)
