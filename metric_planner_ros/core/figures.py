@@ -33,6 +33,13 @@ def _plt():
     return plt
 
 
+def _save(fig, path: Path, dpi: int = 110) -> Path:
+    """Write one figure as PNG and free it."""
+    fig.savefig(path, dpi=dpi)
+    _plt().close(fig)
+    return path
+
+
 def _paper_scenes():
     from .evaluate import load_scenes
     return {s.name: s for s in load_scenes("paper")}
@@ -105,10 +112,7 @@ def fig_metric_ellipses(planner, out: Path) -> Path:
     cb.set_label("log10 largest eigenvalue of G", fontsize=8)
     fig.suptitle("Learned metric G(s): ellipse semi-axes ∝ 1/sqrt(eigenvalue), long axis = cheapest direction",
                  fontsize=11)
-    p = out / "metric_ellipses.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "metric_ellipses.png")
 
 
 def fig_geodesics(planner, out: Path) -> Path:
@@ -142,10 +146,7 @@ def fig_geodesics(planner, out: Path) -> Path:
                 ax.legend(fontsize=8, loc="upper left")
     planner.configure(guard=guard0)
     fig.suptitle("Geodesics of the learned metric (top: paths; bottom: paths over the metric ellipses)", fontsize=11)
-    p = out / "geodesics.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "geodesics.png")
 
 
 def fig_training_loss(histories: dict[str, list[dict]], out: Path, epochs_per_stage: int | None = None) -> Path:
@@ -171,10 +172,7 @@ def fig_training_loss(histories: dict[str, list[dict]], out: Path, epochs_per_st
             ax.text(0.5 * (lo + hi), 0.985, f"stage {i + 1}", ha="center", va="top", fontsize=8,
                     transform=ax.get_xaxis_transform())
     fig.suptitle("Training: staircase curriculum (dotted lines = stage boundaries), log scale", fontsize=11)
-    p = out / "training_loss.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "training_loss.png")
 
 
 def fig_frame_params(model, out: Path) -> Path:
@@ -212,10 +210,7 @@ def fig_frame_params(model, out: Path) -> Path:
     axes[0].legend(fontsize=8, loc="lower left", ncol=3)
     fig.suptitle("Frame parameters learned by the Router on the training scene (bounds dotted: ±π/6; Δs ∈ [0.5, 2])",
                  fontsize=11)
-    p = out / "frame_params.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "frame_params.png")
 
 
 def fig_paper_costs(rows: list[dict], out: Path, paper: dict | None = None) -> Path:
@@ -239,10 +234,7 @@ def fig_paper_costs(rows: list[dict], out: Path, paper: dict | None = None) -> P
     ax.legend(fontsize=8, ncol=2)
     ax.set_title("Paper scenes (guarded mode): positive vs negative path cost (log scale); goal_only has no "
                  "penetrating path", fontsize=10)
-    p = out / "paper_costs.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "paper_costs.png")
 
 
 def fig_random_costs(rows: list[dict], out: Path) -> Path:
@@ -269,10 +261,7 @@ def fig_random_costs(rows: list[dict], out: Path) -> Path:
     axes[1].set_ylabel("scenes")
     axes[1].set_title(f"Distribution of free-path costs ({int(ok.sum())} scenes)", fontsize=10)
     axes[1].legend(fontsize=8)
-    p = out / "random_costs.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "random_costs.png")
 
 
 def fig_corridor(planner, out: Path) -> Path:
@@ -297,10 +286,7 @@ def fig_corridor(planner, out: Path) -> Path:
     axes[0, 0].legend(fontsize=8)
     planner.configure(guard=guard0)
     fig.suptitle("Corridor test: two r = 0.3 discs, rim-to-rim gap 0.02 ... 0.6", fontsize=11)
-    p = out / "corridor.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "corridor.png", dpi=100)
 
 
 def make_figures(out: str | Path, checkpoint: str | Path | None = None, history: str | Path | None = None,

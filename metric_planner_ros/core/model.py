@@ -22,6 +22,14 @@ DIR_BASES = ("goal", "normal", "tangent")
 KERNEL_SOURCES = ("goal", "obstacle")
 
 
+def strict_from_dict(cls, d: dict, what: str):
+    """Build dataclass ``cls`` from a mapping, refusing keys it does not know (config files, checkpoints)."""
+    unknown = set(d) - {f.name for f in fields(cls)}
+    if unknown:
+        raise ValueError(f"unknown {what} config keys: {sorted(unknown)}")
+    return cls(**d)
+
+
 @dataclass
 class ModelConfig:
     """Everything needed to rebuild a model; saved beside the weights in every checkpoint."""
@@ -46,11 +54,7 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown model config keys: {sorted(unknown)}")
-        return cls(**d)
+        return strict_from_dict(cls, d, "model")
 
 
 def keypoint_features(obstacles: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:

@@ -34,7 +34,7 @@ from .checkpoint import save_checkpoint
 from .cost import polyline_cost
 from .geometry import polyline_clearance, polyline_length, resample_polyline, segments_clearance
 from .lie import expsym
-from .model import MetricNet, ModelConfig
+from .model import MetricNet, ModelConfig, strict_from_dict
 from .scene import Scene, default_scene
 
 RECIPES = ("paper", "default")
@@ -95,11 +95,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown training config keys: {sorted(unknown)}")
-        return cls(**d)
+        return strict_from_dict(cls, d, "training")
 
     def total_epochs(self) -> int:
         return self.stages * self.epochs_per_stage
