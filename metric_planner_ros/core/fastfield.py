@@ -28,6 +28,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
+from . import jit
+
 NONISO = np.array([1, 2, 4, 5, 7, 8])       # slots whose generator is aniso (i%3 == 1) or shear (i%3 == 2)
 ISO = np.array([0, 3, 6])
 BLOCK = 1024
@@ -123,8 +125,12 @@ def compose_lie_np(params: dict, keypoints, radii, goal, points, gate_mask=None,
 
 
 def compose_tables(tab: SlotTables, points, dtype=np.float64, block: int = BLOCK,
-                   threads: int | None = None, ranges=None, cutoff: float = 0.0) -> np.ndarray:
+                   threads: int | None = None, ranges=None, cutoff: float = 0.0,
+                   backend: str = "auto") -> np.ndarray:
     """H components (P,3), unbounded, at points (P,2) from a scene's slot tables.
+
+    ``backend``: "jit" the compiled kernel of ``core.jit`` (same sums, same cut-off rule; ~3x faster),
+    "numpy" the blocked numpy form below, "auto" (default) the compiled one when numba is available.
 
     Points are processed in blocks (consecutive runs of ``block`` points, or the given ``ranges``
     (start, end), e.g. the tiles of ``lattice_tiles``). Large point sets can be split between
@@ -136,6 +142,12 @@ def compose_tables(tab: SlotTables, points, dtype=np.float64, block: int = BLOCK
     nearest point to the kernel's centre; the direction factors are <= 1). Every H component then
     differs from the exact sum by at most 18 * cutoff per skipped keypoint. 0 = exact.
     """
+    if backend not in ("auto", "jit", "numpy"):
+        raise ValueError(f"backend must be 'auto', 'jit' or 'numpy', got {backend!r}")
+    if backend == "jit" or (backend == "auto" and jit.AVAILABLE):
+        if not jit.AVAILABLE:
+            raise RuntimeError(f"the compiled composer is not available: {jit.WHY_NOT}")
+        return jit.compose(tab, points, dtype, ranges=ranges, cutoff=cutoff)
     pts = np.ascontiguousarray(points, dtype=dtype)
     P = len(pts)
     out = np.empty((P, 3), dtype=dtype)

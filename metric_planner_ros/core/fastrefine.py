@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import jit
+
 SPRING = 1e-3
 PENALTY = 1e3
 TS = (0.25, 0.75)          # sample positions per segment (composite midpoint rule, 2 samples)
@@ -210,12 +212,28 @@ def lbfgs(fg, x0: np.ndarray, max_iter: int, memory: int = 10, gtol: float = 1e-
     return x, f, nfev
 
 
-def refine_path(obj: PathObjective, init: np.ndarray, iters: int) -> np.ndarray | None:
-    """Minimise J over the interior points of ``init`` (N,2) with L-BFGS; None if it failed."""
+def refine_path(obj: PathObjective, init: np.ndarray, iters: int, backend: str = "auto") -> np.ndarray | None:
+    """Minimise J over the interior points of ``init`` (N,2) with L-BFGS; None if it failed.
+
+    ``backend``: "jit" the compiled objective and L-BFGS of ``core.jit`` (the same iteration),
+    "numpy" the code in this module, "auto" the compiled one when numba is available.
+    """
+    if backend not in ("auto", "jit", "numpy"):
+        raise ValueError(f"backend must be 'auto', 'jit' or 'numpy', got {backend!r}")
     x0 = np.ascontiguousarray(init[1:-1], dtype=np.float64).ravel()
     if x0.size == 0:
         return init.copy()
     N = len(init) - 2
+    if backend == "jit" or (backend == "auto" and jit.AVAILABLE):
+        if not jit.AVAILABLE:
+            raise RuntimeError(f"the compiled refinement is not available: {jit.WHY_NOT}")
+        x, _, nfev = jit.refine_lbfgs(x0, obj.a[0].copy(), obj.b[0].copy(), obj.h, obj.lo[0], obj.lo[1],
+                                      obj.scale[0], obj.scale[1], obj.m, np.ascontiguousarray(obj.c[:, 0]),
+                                      np.ascontiguousarray(obj.c[:, 1]), obj.r, SPRING, PENALTY, iters, 10,
+                                      1e-7, 1e-9)
+        obj.nfev += nfev
+        out = np.concatenate([init[:1], x.reshape(-1, 2), init[-1:]])
+        return out if np.all(np.isfinite(out)) else None
     minv = _chain_inverse(N)
     precond = lambda v: (minv @ v.reshape(N, 2)).ravel()
     with np.errstate(over="ignore", invalid="ignore"):

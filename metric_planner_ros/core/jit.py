@@ -1,0 +1,497 @@
+"""Compiled (numba) kernels for the planner's hot paths: the Composer, edge costs, the guard, Dijkstra.
+
+``fastfield.compose_tables`` evaluates the Composer in blocked numpy: ~40 array passes per block,
+each a separate call that reads and writes memory. Here the same sums run in one compiled loop nest
+per block of points, with every intermediate in registers or a block-sized scratch row, so the
+work is the arithmetic itself. numpy's own exp is vectorised (SIMD); a compiled scalar libm exp
+would be several times slower, so ``fexp`` is an exp written out (Cody-Waite range reduction,
+a Taylor polynomial, 2^n by building the float's exponent bits) that LLVM vectorises like any
+other arithmetic: degree 12 in float64 (a few ulps, plus ~3e-17 |x| from the range reduction under
+fast-math), degree 7 in
+float32 (< 2e-8).
+
+Everything here is optional: without numba (``import numba`` fails) or with METRIC_PLANNER_JIT=0
+the planner uses the numpy implementations, which compute the same quantities (the tests compare
+the two). The first call of each kernel compiles it (a few seconds, cached on disk by numba;
+``warm_up`` does it for the planner at construction).
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:
+    if os.environ.get("METRIC_PLANNER_JIT", "1").strip() in ("0", "false", "no", "off"):
+        raise ImportError("disabled by METRIC_PLANNER_JIT")
+    import numba
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic, overload
+    AVAILABLE = True
+    WHY_NOT = ""
+except ImportError as exc:          # pragma: no cover - exercised by the METRIC_PLANNER_JIT=0 tests
+    AVAILABLE = False
+    WHY_NOT = str(exc)
+
+if AVAILABLE:
+    FASTMATH = True     # (without "reassoc" the exp runs ~1.7x slower; its error grows to ~3e-17 |x|)
+    _njit = numba.njit(fastmath=FASTMATH, cache=True, nogil=True, error_model="numpy")
+
+    @intrinsic
+    def _bits_to_float(typingctx, bits):
+        """Reinterpret an int32 / int64 as float32 / float64 (the same bits)."""
+        if bits == types.int32:
+            sig, llty = types.float32(types.int32), ir.FloatType()
+        elif bits == types.int64:
+            sig, llty = types.float64(types.int64), ir.DoubleType()
+        else:
+            return None
+
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], llty)
+        return sig, codegen
+
+    def fexp(x):                                    # noqa: D401 - typed by the overload below
+        """exp(x), vectorisable (see the module docstring)."""
+        raise NotImplementedError
+
+    _F32 = np.float32
+    _LOG2E32, _LN2HI32, _LN2LO32 = _F32(1.4426950408889634), _F32(0.693145751953125), _F32(1.428606765330187e-06)
+    _LO32, _HI32, _HALF32, _ONE32, _ZERO32 = _F32(-87.0), _F32(88.0), _F32(0.5), _F32(1.0), _F32(0.0)
+    _C32 = tuple(_F32(1.0 / math.factorial(i)) for i in range(8))
+    _LOG2E, _LN2HI, _LN2LO = 1.4426950408889634, 0.6931471803691238, 1.9082149292705877e-10
+    _C64 = tuple(1.0 / math.factorial(i) for i in range(13))
+
+    @overload(fexp, jit_options={"fastmath": FASTMATH})
+    def _fexp_impl(x):
+        if x == types.float32:
+            c0, c1, c2, c3, c4, c5, c6, c7 = _C32
+
+            def impl32(x):
+                xc = min(max(x, _LO32), _HI32)
+                n = math.floor(xc * _LOG2E32 + _HALF32)
+                f = (xc - n * _LN2HI32) - n * _LN2LO32
+                p = c7
+                p = p * f + c6
+                p = p * f + c5
+                p = p * f + c4
+                p = p * f + c3
+                p = p * f + c2
+                p = p * f + c1
+                p = p * f + c0
+                scale = _bits_to_float(np.int32((n + 127) << 23))
+                return _ZERO32 if x < _LO32 else p * scale
+            return impl32
+        if x == types.float64:
+            c = _C64
+
+            def impl64(x):
+                xc = min(max(x, -708.0), 709.0)
+                n = math.floor(xc * _LOG2E + 0.5)
+                f = (xc - n * _LN2HI) - n * _LN2LO
+                p = c[12]
+                p = p * f + c[11]
+                p = p * f + c[10]
+                p = p * f + c[9]
+                p = p * f + c[8]
+                p = p * f + c[7]
+                p = p * f + c[6]
+                p = p * f + c[5]
+                p = p * f + c[4]
+                p = p * f + c[3]
+                p = p * f + c[2]
+                p = p * f + c[1]
+                p = p * f + c[0]
+                scale = _bits_to_float(np.int64((n + 1023) << 52))
+                return 0.0 if x < -708.0 else p * scale
+            return impl64
+        return None
+
+    @_njit
+    def exp_array(x, out):
+        """out[:] = fexp(x[:]) (for tests and benchmarks of fexp itself)."""
+        for i in range(x.shape[0]):
+            out[i] = fexp(x[i])
+
+    # ------------------------------------------------------------------------------------ Composer
+    @_njit
+    def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, iso, cutoff_log, out,
+                 eps_k, eps_d, one, two):
+        """H components into out (P,3) for points (px, py), per block [starts[b], ends[b]).
+
+        Tables per (keypoint k, slot s): wg/wo the signed goal-/keypoint-centred kernel weights
+        (g a sgn w_ker), hp = p/2, cg/co = ln(rate) - hp ln(r^2) of the two kernels, blend (K, 12, 4)
+        the direction rows of the 6 non-iso slots (Δθ and the shear's 45° folded in), iso[s] whether
+        slot s is isotropic. A kernel term is skipped on a block when its bound at the block's
+        nearest point to its centre is below exp(cutoff_log) (cutoff_log = -inf: nothing skipped).
+        """
+        K, S = wg.shape
+        B = 0
+        for b in range(starts.shape[0]):
+            B = max(B, ends[b] - starts[b])
+        dt = out.dtype
+        lg = np.empty(B, dt)
+        ux = np.empty(B, dt)
+        uy = np.empty(B, dt)
+        lk = np.empty(B, dt)
+        nx = np.empty(B, dt)
+        ny = np.empty(B, dt)
+        mag = np.empty(B, dt)
+        ha = np.empty(B, dt)
+        hb = np.empty(B, dt)
+        hc = np.empty(B, dt)
+        for b in range(starts.shape[0]):
+            a0, a1 = starts[b], ends[b]
+            n = a1 - a0
+            # bounding box of the block, for the cut-off
+            xlo, xhi, ylo, yhi = px[a0], px[a0], py[a0], py[a0]
+            for j in range(a0, a1):
+                xlo = min(xlo, px[j])
+                xhi = max(xhi, px[j])
+                ylo = min(ylo, py[j])
+                yhi = max(yhi, py[j])
+            for j in range(n):
+                ex = gx0 - px[a0 + j]
+                ey = gy0 - py[a0 + j]
+                d2 = ex * ex + ey * ey
+                lg[j] = math.log(d2 + eps_k)
+                inv = one / math.sqrt(d2 + eps_d)
+                ux[j] = ex * inv
+                uy[j] = ey * inv
+                ha[j] = 0.0
+                hb[j] = 0.0
+                hc[j] = 0.0
+            dgx = max(max(xlo - gx0, gx0 - xhi), 0.0)
+            dgy = max(max(ylo - gy0, gy0 - yhi), 0.0)
+            lbg = math.log(dgx * dgx + dgy * dgy + 1e-12)
+            for k in range(K):
+                xk, yk = kx[k], ky[k]
+                dkx = max(max(xlo - xk, xk - xhi), 0.0)
+                dky = max(max(ylo - yk, yk - yhi), 0.0)
+                lbk = math.log(dkx * dkx + dky * dky + 1e-12)
+                geom = False
+                for s in range(S):
+                    if wo[k, s] != 0.0 and math.log(abs(wo[k, s])) - math.exp(hp[k, s] * lbk + co[k, s]) > cutoff_log:
+                        geom = True
+                if geom:
+                    for j in range(n):
+                        dx = px[a0 + j] - xk
+                        dy = py[a0 + j] - yk
+                        d2 = dx * dx + dy * dy
+                        lk[j] = math.log(d2 + eps_k)
+                        inv = one / math.sqrt(d2 + eps_d)
+                        nx[j] = dx * inv
+                        ny[j] = dy * inv
+                r = 0
+                for s in range(S):
+                    w_g, w_o, h, c_g, c_o = wg[k, s], wo[k, s], hp[k, s], cg[k, s], co[k, s]
+                    live_g = w_g != 0.0 and math.log(abs(w_g)) - math.exp(h * lbg + c_g) > cutoff_log
+                    live_o = geom and w_o != 0.0 and math.log(abs(w_o)) - math.exp(h * lbk + c_o) > cutoff_log
+                    if not iso[s]:
+                        r += 1
+                    if not (live_g or live_o):
+                        continue
+                    if live_g and live_o:
+                        for j in range(n):
+                            mag[j] = w_g * fexp(-fexp(h * lg[j] + c_g)) + w_o * fexp(-fexp(h * lk[j] + c_o))
+                    elif live_g:
+                        for j in range(n):
+                            mag[j] = w_g * fexp(-fexp(h * lg[j] + c_g))
+                    else:
+                        for j in range(n):
+                            mag[j] = w_o * fexp(-fexp(h * lk[j] + c_o))
+                    if iso[s]:
+                        for j in range(n):
+                            ha[j] += mag[j]
+                            hc[j] += mag[j]
+                    else:
+                        i = r - 1
+                        bx0, bx1, bx2, bx3 = blend[k, i, 0], blend[k, i, 1], blend[k, i, 2], blend[k, i, 3]
+                        by0, by1, by2, by3 = blend[k, 6 + i, 0], blend[k, 6 + i, 1], blend[k, 6 + i, 2], blend[k, 6 + i, 3]
+                        if geom:
+                            for j in range(n):
+                                vx = bx0 * ux[j] + bx1 * uy[j] + bx2 * nx[j] + bx3 * ny[j]
+                                vy = by0 * ux[j] + by1 * uy[j] + by2 * nx[j] + by3 * ny[j]
+                                q = mag[j] / (vx * vx + vy * vy + eps_d)
+                                cc = q * (vx * vx - vy * vy)
+                                ha[j] += cc
+                                hc[j] -= cc
+                                hb[j] += two * q * vx * vy
+                        else:           # normals not needed: the keypoint-centred kernels are all off
+                            for j in range(n):
+                                dx = px[a0 + j] - xk
+                                dy = py[a0 + j] - yk
+                                inv = one / math.sqrt(dx * dx + dy * dy + eps_d)
+                                vx = bx0 * ux[j] + bx1 * uy[j] + (bx2 * dx + bx3 * dy) * inv
+                                vy = by0 * ux[j] + by1 * uy[j] + (by2 * dx + by3 * dy) * inv
+                                q = mag[j] / (vx * vx + vy * vy + eps_d)
+                                cc = q * (vx * vx - vy * vy)
+                                ha[j] += cc
+                                hc[j] -= cc
+                                hb[j] += two * q * vx * vy
+            for j in range(n):
+                out[a0 + j, 0] = ha[j]
+                out[a0 + j, 1] = hb[j]
+                out[a0 + j, 2] = hc[j]
+
+
+class JitTables:
+    """A scene's ``fastfield.SlotTables`` as the flat arrays ``_compose`` reads, per dtype (cached)."""
+
+    def __init__(self, tab):
+        self.tab = tab
+        self._by_dtype: dict = {}
+
+    def arrays(self, dtype):
+        key = np.dtype(dtype).str
+        if key not in self._by_dtype:
+            t = self.tab
+            c = lambda a: np.ascontiguousarray(a, dtype=dtype)
+            self._by_dtype[key] = (c(t.keypoints[:, 0]), c(t.keypoints[:, 1]), dtype(t.goal[0]), dtype(t.goal[1]),
+                                   c(t.wg), c(t.wo), c(t.hp), c(t.cg), c(t.co), c(t.blend),
+                                   np.arange(t.wg.shape[1]) % 3 == 0)
+        return self._by_dtype[key]
+
+
+def compose(tab, points, dtype=np.float64, ranges=None, cutoff: float = 0.0, block: int = 256) -> np.ndarray:
+    """H components (P,3), unbounded: ``fastfield.compose_tables`` compiled (same arguments)."""
+    pts = np.asarray(points)
+    P = len(pts)
+    out = np.empty((P, 3), dtype=dtype)
+    if P == 0:
+        return out
+    if ranges is None:
+        starts = np.arange(0, P, block, dtype=np.int64)
+        ends = np.minimum(starts + block, P)
+    else:
+        starts = np.array([a for a, _ in ranges], dtype=np.int64)
+        ends = np.array([b for _, b in ranges], dtype=np.int64)
+    if not hasattr(tab, "_jit"):
+        tab._jit = JitTables(tab)
+    kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso = tab._jit.arrays(dtype)
+    px = np.ascontiguousarray(pts[:, 0], dtype=dtype)
+    py = np.ascontiguousarray(pts[:, 1], dtype=dtype)
+    cl = math.log(cutoff) if cutoff > 0 else -math.inf
+    _compose(px, py, starts, ends, kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso, cl, out,
+             dtype(1e-12), dtype(1e-18), dtype(1.0), dtype(2.0))
+    return out
+
+
+if AVAILABLE:
+    # ------------------------------------------------------------------------------------ refinement
+    @_njit
+    def _cosh_sinhc(r2):
+        """cosh(rho), sinh(rho)/rho, d(sinh(rho)/rho)/d(rho^2) at r2 = rho^2 (fastrefine._cosh_sinhc)."""
+        if r2 < 1e-4:
+            return (1.0 + r2 / 2.0 + r2 * r2 / 24.0 + r2 ** 3 / 720.0,
+                    1.0 + r2 / 6.0 + r2 * r2 / 120.0 + r2 ** 3 / 5040.0,
+                    1.0 / 6.0 + r2 / 60.0 + r2 * r2 / 1680.0)
+        rs = math.sqrt(r2)
+        ch = math.cosh(rs)
+        sc = math.sinh(rs) / rs
+        return ch, sc, (ch - sc) / (2.0 * r2)
+
+    @_njit
+    def path_value_grad(p, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, grad):
+        """``fastrefine.PathObjective.value_grad`` compiled: J(p), and dJ/dp written into grad (N,2)."""
+        N = p.shape[0]
+        for i in range(N):
+            grad[i, 0] = 0.0
+            grad[i, 1] = 0.0
+        J = 0.0
+        top = m - 1 - 1e-9
+        for i in range(N - 1):
+            sx, sy = p[i + 1, 0] - p[i, 0], p[i + 1, 1] - p[i, 1]
+            dx, dy = 0.5 * sx, 0.5 * sy
+            dx2, dy2 = dx * dx, dy * dy
+            s2, al, be = dx2 + dy2, dx2 - dy2, 2.0 * dx * dy
+            gdx, gdy = 0.0, 0.0
+            for t, w0, w1 in ((0.25, 0.75, 0.25), (0.75, 0.25, 0.75)):
+                qx, qy = p[i, 0] + t * sx, p[i, 1] + t * sy
+                fx = min(max((qx - lo0) * sc0, 0.0), top)
+                fy = min(max((qy - lo1) * sc1, 0.0), top)
+                ix, iy = int(fx), int(fy)
+                tx, ty = fx - ix, fy - iy
+                k = iy * m + ix
+                hv = np.empty(3)
+                hxv = np.empty(3)
+                hyv = np.empty(3)
+                for c in range(3):
+                    f00, f01, f10, f11 = h[k, c], h[k + 1, c], h[k + m, c], h[k + m + 1, c]
+                    tp = f01 - f00
+                    bt = f11 - f10
+                    cxy = tp + ty * (bt - tp)
+                    hv[c] = f00 + ty * (f10 - f00) + tx * cxy
+                    hxv[c] = cxy * sc0
+                    hyv[c] = ((f10 - f00) + tx * (bt - tp)) * sc1
+                ha, hb, hc = hv[0], hv[1], hv[2]
+                mm, dl = 0.5 * (ha + hc), 0.5 * (ha - hc)
+                ch, sc, dsc = _cosh_sinhc(dl * dl + hb * hb)
+                e = math.exp(mm)
+                mix = dl * al + hb * be
+                ech, esc = e * ch, e * sc
+                Q = ech * s2 + esc * mix
+                fval = math.sqrt(Q + 1e-300)
+                inv = 1.0 / fval
+                J += fval
+                dT2 = e * (sc * s2 + 2.0 * dsc * mix)
+                dQ_dl = dT2 * dl + esc * al
+                d0 = (Q + dQ_dl) * 0.25 * inv
+                d2 = (Q - dQ_dl) * 0.25 * inv
+                d1 = 2.0 * (dT2 * hb + esc * be) * 0.25 * inv
+                gqx = d0 * hxv[0] + d1 * hxv[1] + d2 * hxv[2]
+                gqy = d0 * hyv[0] + d1 * hyv[1] + d2 * hyv[2]
+                grad[i, 0] += w0 * gqx
+                grad[i, 1] += w0 * gqy
+                grad[i + 1, 0] += w1 * gqx
+                grad[i + 1, 1] += w1 * gqy
+                gxx, gyy, gxy = (ech + esc * dl) * inv, (ech - esc * dl) * inv, esc * hb * inv
+                gdx += gxx * dx + gxy * dy
+                gdy += gxy * dx + gyy * dy
+            gsx = 0.5 * gdx + 2.0 * spring * sx
+            gsy = 0.5 * gdy + 2.0 * spring * sy
+            grad[i, 0] -= gsx
+            grad[i, 1] -= gsy
+            grad[i + 1, 0] += gsx
+            grad[i + 1, 1] += gsy
+            J += spring * (sx * sx + sy * sy)
+        for d in range(cx.shape[0]):
+            for i in range(2 * N - 1):
+                if i < N:
+                    qx, qy = p[i, 0], p[i, 1]
+                else:
+                    qx, qy = 0.5 * (p[i - N, 0] + p[i - N + 1, 0]), 0.5 * (p[i - N, 1] + p[i - N + 1, 1])
+                vx, vy = qx - cx[d], qy - cy[d]
+                dist = math.sqrt(vx * vx + vy * vy + 1e-18)
+                viol = rad[d] - dist
+                if viol > 0.0:
+                    J += penalty * viol * viol
+                    f = -2.0 * penalty * viol / dist
+                    if i < N:
+                        grad[i, 0] += f * vx
+                        grad[i, 1] += f * vy
+                    else:
+                        j = i - N
+                        grad[j, 0] += 0.5 * f * vx
+                        grad[j, 1] += 0.5 * f * vy
+                        grad[j + 1, 0] += 0.5 * f * vx
+                        grad[j + 1, 1] += 0.5 * f * vy
+        return J
+
+    @_njit
+    def _chain_solve(v, out):
+        """out = L^-1 v per column, L = tridiag(-1, 2, -1) (N x N), v (N,2): the Thomas algorithm."""
+        N = v.shape[0]
+        cp = np.empty(N)
+        for col in range(2):
+            b = 2.0
+            cp[0] = -1.0 / b
+            out[0, col] = v[0, col] / b
+            for i in range(1, N):
+                b = 2.0 + cp[i - 1]
+                cp[i] = -1.0 / b
+                out[i, col] = (v[i, col] + out[i - 1, col]) / b
+            for i in range(N - 2, -1, -1):
+                out[i, col] -= cp[i] * out[i + 1, col]
+
+    @_njit
+    def _objective(x, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, p, gfull, g):
+        N = p.shape[0]
+        p[0, 0], p[0, 1] = a[0], a[1]
+        p[N - 1, 0], p[N - 1, 1] = b[0], b[1]
+        for i in range(N - 2):
+            p[i + 1, 0] = x[2 * i]
+            p[i + 1, 1] = x[2 * i + 1]
+        J = path_value_grad(p, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, gfull)
+        for i in range(N - 2):
+            g[2 * i] = gfull[i + 1, 0]
+            g[2 * i + 1] = gfull[i + 1, 1]
+        return J
+
+    @_njit
+    def refine_lbfgs(x0, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, max_iter, memory,
+                     gtol, ftol):
+        """``fastrefine.lbfgs`` with the chain-Laplacian preconditioner, on ``_objective``, compiled.
+
+        Returns (x, f, evaluations); the same iteration as the numpy version (two-loop recursion,
+        H0 = gamma L^-1, Armijo backtracking from the unit step by 0.3, restart on a non-descent step).
+        """
+        n = x0.shape[0]
+        N = n // 2 + 2
+        max_eval = int(max_iter * 1.25) + 1
+        p = np.empty((N, 2))
+        gfull = np.empty((N, 2))
+        x = x0.copy()
+        g = np.empty(n)
+        f = _objective(x, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, p, gfull, g)
+        nfev = 1
+        S = np.zeros((memory, n))
+        Y = np.zeros((memory, n))
+        R = np.zeros(memory)
+        alpha = np.zeros(memory)
+        cnt = 0                                      # stored pairs, oldest first in rows 0..cnt-1
+        q = np.empty(n)
+        tmp = np.empty((n // 2, 2))
+        xn = np.empty(n)
+        gn = np.empty(n)
+        for it in range(max_iter):
+            gmax = 0.0
+            for i in range(n):
+                gmax = max(gmax, abs(g[i]))
+            if not math.isfinite(f) or gmax <= gtol:
+                break
+            q[:] = g
+            for j in range(cnt - 1, -1, -1):
+                a_ = R[j] * np.dot(S[j], q)
+                alpha[j] = a_
+                q -= a_ * Y[j]
+            _chain_solve(q.reshape(n // 2, 2), tmp)
+            q[:] = tmp.reshape(n)
+            if cnt > 0:
+                _chain_solve(Y[cnt - 1].reshape(n // 2, 2), tmp)
+                q *= np.dot(S[cnt - 1], Y[cnt - 1]) / np.dot(Y[cnt - 1], tmp.reshape(n))
+            else:
+                q *= min(1.0, 1.0 / np.sum(np.abs(q)))
+            for j in range(cnt):
+                q += S[j] * (alpha[j] - R[j] * np.dot(Y[j], q))
+            d = -q
+            gd = np.dot(g, d)
+            if not gd < 0:
+                cnt = 0
+                d = -g * min(1.0, 1.0 / np.sum(np.abs(g)))
+                gd = np.dot(g, d)
+            t = 1.0
+            while True:
+                for i in range(n):
+                    xn[i] = x[i] + t * d[i]
+                fn = _objective(xn, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, p, gfull, gn)
+                nfev += 1
+                if (math.isfinite(fn) and fn <= f + 1e-4 * t * gd) or nfev >= max_eval:
+                    break
+                t *= 0.3
+            if not (math.isfinite(fn) and fn <= f):
+                break
+            sy = 0.0
+            for i in range(n):
+                sy += (xn[i] - x[i]) * (gn[i] - g[i])
+            if sy > 1e-12:
+                if cnt == memory:
+                    for j in range(memory - 1):
+                        S[j] = S[j + 1]
+                        Y[j] = Y[j + 1]
+                        R[j] = R[j + 1]
+                    cnt -= 1
+                for i in range(n):
+                    S[cnt, i] = xn[i] - x[i]
+                    Y[cnt, i] = gn[i] - g[i]
+                R[cnt] = 1.0 / sy
+                cnt += 1
+            done = abs(f - fn) <= ftol * max(1.0, abs(f))
+            x[:] = xn
+            g[:] = gn
+            f = fn
+            if done or nfev >= max_eval:
+                break
+        return x, f, nfev

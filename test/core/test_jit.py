@@ -1,0 +1,138 @@
+"""The compiled kernels (core.jit) compute what the numpy code they replace computes.
+
+* ``fexp`` against numpy's exp in float64 and float32, underflow to exactly 0;
+* the compiled Composer against the numpy Composer (and so against ``compose_lie``), with blocks,
+  ranges and the kernel cut-off;
+* the compiled refinement objective and L-BFGS against the numpy ones (the same iterates);
+* the planner gives the same plans with the compiled kernels and with METRIC_PLANNER_JIT=0.
+"""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from metric_planner_ros.core import MetricPlanner, jit
+from metric_planner_ros.core.fastfield import SlotTables, compose_tables, lattice_tiles
+from metric_planner_ros.core.fastrefine import PathObjective, refine_path
+
+from test_composer_equivalence import _objective_case, random_params, rel_err
+
+if os.environ.get("METRIC_PLANNER_JIT", "1") == "0":
+    pytestmark = pytest.mark.skip(reason="METRIC_PLANNER_JIT=0: the compiled kernels are switched off on purpose")
+
+
+def test_numba_is_installed_and_the_kernels_are_on():
+    # requirements.txt installs numba: a missing one would silently fall back to the slower numpy code
+    assert jit.AVAILABLE, jit.WHY_NOT
+
+
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 4e-16), (np.float32, 2e-7)])
+def test_fexp_matches_numpy_exp_and_underflows_to_zero(dtype, tol):
+    # relative error: a few ulps, plus ~3e-17 |x| from the range reduction under fast-math
+    lo = -700.0 if dtype == np.float64 else -86.0
+    hi = 700.0 if dtype == np.float64 else 87.0
+    x = np.concatenate([np.linspace(lo, hi, 200001), [0.0, 1e-30, -1e-30, 0.5 * np.log(2.0)]]).astype(dtype)
+    out = np.empty_like(x)
+    jit.exp_array(x, out)
+    ref = np.exp(x.astype(np.float64))
+    assert np.max(np.abs(out / ref - 1.0) / (1.0 + np.abs(x.astype(np.float64)) / 8.0)) < tol
+    tiny = np.array([-800.0, -1e6, -np.inf], dtype=dtype)
+    o = np.empty_like(tiny)
+    jit.exp_array(tiny, o)
+    assert np.all(o == 0.0)
+
+
+@pytest.mark.parametrize("K", [1, 3, 8])
+def test_compiled_composer_matches_numpy_composer(K):
+    rng = np.random.default_rng(100 + K)
+    params = random_params(rng, K, masked_dirs=K % 2)
+    kp = rng.uniform(-1, 1, (K, 2))
+    radii = np.concatenate([rng.uniform(0.1, 0.5, K - 1), [1.0]])
+    pts = rng.uniform(-2, 2, (3000, 2))
+    pts[:K] = kp                                  # points on the keypoints themselves
+    tab = SlotTables(params, kp, radii, kp[-1])
+    ref = compose_tables(tab, pts, np.float64, backend="numpy", threads=1)
+    fast = compose_tables(tab, pts, np.float64, backend="jit")
+    assert fast.dtype == np.float64 and rel_err(fast, ref) < 1e-12
+    f32 = compose_tables(tab, pts, np.float32, backend="jit")
+    assert f32.dtype == np.float32 and rel_err(f32, ref) < 1e-5
+    ranges = [(0, 1), (1, 1000), (1000, 3000)]
+    assert rel_err(compose_tables(tab, pts, np.float64, ranges=ranges, backend="jit"), ref) < 1e-12
+
+
+@pytest.mark.parametrize("cutoff", [1e-9, 1e-4])
+def test_compiled_cutoff_stays_within_its_bound_and_matches_numpy(cutoff):
+    import torch
+    rng = np.random.default_rng(7)
+    K = 6
+    params = random_params(rng, K)
+    params["decay"] = torch.as_tensor(rng.uniform(1.0, 3.0, (K, 9)))
+    params["range"] = torch.as_tensor(rng.uniform(0.05, 0.3, (K, 9)))
+    kp = rng.uniform(-1, 1, (K, 2))
+    radii = np.concatenate([rng.uniform(0.05, 0.2, K - 1), [1.0]])
+    tab = SlotTables(params, kp, radii, kp[-1])
+    xs = np.linspace(-1.5, 1.5, 81)
+    gx, gy = np.meshgrid(xs, xs)
+    pts = np.stack([gx.ravel(), gy.ravel()], -1)
+    perm, ranges = lattice_tiles(81, 16)
+    exact = compose_tables(tab, pts[perm], np.float64, backend="jit")
+    cut = compose_tables(tab, pts[perm], np.float64, ranges=ranges, cutoff=cutoff, backend="jit")
+    bound = 18 * K * cutoff
+    assert np.max(np.abs(cut - exact)) <= bound
+    assert np.max(np.abs(cut - exact)) > 0          # something was skipped: the test exercises the cut-off
+    ref = compose_tables(tab, pts[perm], np.float64, ranges=ranges, cutoff=cutoff, backend="numpy")
+    assert np.max(np.abs(cut - ref)) <= 2 * bound
+
+
+def test_compiled_refinement_takes_the_numpy_iterates():
+    H, m, bounds, p, centres, radii = _objective_case()
+    obj = PathObjective(H, bounds, m, p[0], p[-1], centres, radii)
+    g_np = obj.value_grad(p)
+    grad = np.empty_like(p)
+    J = jit.path_value_grad(p, obj.h, obj.lo[0], obj.lo[1], obj.scale[0], obj.scale[1], m,
+                            centres[:, 0].copy(), centres[:, 1].copy(), radii, 1e-3, 1e3, grad)
+    assert abs(J - g_np[0]) < 1e-12 * abs(J) and np.max(np.abs(grad - g_np[1])) < 1e-10
+    for iters in (1, 5, 20):
+        a = refine_path(obj, p, iters, backend="numpy")
+        b = refine_path(obj, p, iters, backend="jit")
+        assert np.max(np.abs(a - b)) < 1e-9
+        assert obj.value_grad(b)[0] < obj.value_grad(p)[0]
+
+
+def test_backend_names_are_checked():
+    H, m, bounds, p, centres, radii = _objective_case()
+    obj = PathObjective(H, bounds, m, p[0], p[-1], centres, radii)
+    with pytest.raises(ValueError, match="backend"):
+        refine_path(obj, p, 3, backend="cuda")
+
+
+_PLAN_SCRIPT = """
+import json, sys
+from metric_planner_ros.core import MetricPlanner, jit
+from metric_planner_ros.core.suites import load_named_suite
+from metric_planner_ros.core.scene import Scene
+pl = MetricPlanner.load()
+out = {"jit": jit.AVAILABLE, "plans": []}
+for d in load_named_suite("paper")[:6]:
+    r = pl.plan(Scene.from_dict(d))
+    out["plans"].append([r.success, r.cost, r.length, r.path.tolist()])
+print(json.dumps(out))
+"""
+
+
+def test_planner_plans_the_same_with_and_without_the_compiled_kernels():
+    runs = {}
+    for flag in ("1", "0"):
+        env = dict(os.environ, METRIC_PLANNER_JIT=flag)
+        res = subprocess.run([sys.executable, "-c", _PLAN_SCRIPT], env=env, capture_output=True, text=True,
+                             timeout=300)
+        assert res.returncode == 0, res.stderr
+        runs[flag] = json.loads(res.stdout.strip().splitlines()[-1])
+    assert runs["1"]["jit"] is True and runs["0"]["jit"] is False
+    for a, b in zip(runs["1"]["plans"], runs["0"]["plans"]):
+        assert a[0] and b[0]
+        # float32 lattice fields differ in the last bits between the two composers; the plans agree
+        assert abs(a[1] - b[1]) < 1e-4 * a[1] and abs(a[2] - b[2]) < 1e-3 * a[2]
