@@ -119,7 +119,7 @@ if AVAILABLE:
     @_njit
     def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, iso, cutoff_log, out,
                  eps_k, eps_d, one, two):
-        """H components into out (P,3) for points (px, py), per block [starts[b], ends[b]).
+        """H components into out (3,P) for points (px, py), per block [starts[b], ends[b]).
 
         Tables per (keypoint k, slot s): wg/wo the signed goal-/keypoint-centred kernel weights
         (g a sgn w_ker), hp = p/2, cg/co = ln(rate) - hp ln(r^2) of the two kernels, blend (K, 12, 4)
@@ -232,9 +232,9 @@ if AVAILABLE:
                                 hc[j] -= cc
                                 hb[j] += two * q * vx * vy
             for j in range(n):
-                out[a0 + j, 0] = ha[j]
-                out[a0 + j, 1] = hb[j]
-                out[a0 + j, 2] = hc[j]
+                out[0, a0 + j] = ha[j]
+                out[1, a0 + j] = hb[j]
+                out[2, a0 + j] = hc[j]
 
 
 class JitTables:
@@ -257,9 +257,14 @@ class JitTables:
 
 def compose(tab, points, dtype=np.float64, ranges=None, cutoff: float = 0.0, block: int = 256) -> np.ndarray:
     """H components (P,3), unbounded: ``fastfield.compose_tables`` compiled (same arguments)."""
+    return np.ascontiguousarray(compose_rows(tab, points, dtype, ranges, cutoff, block).T)
+
+
+def compose_rows(tab, points, dtype=np.float64, ranges=None, cutoff: float = 0.0, block: int = 256) -> np.ndarray:
+    """``compose`` as rows (3, P): H_xx, H_xy, H_yy (the layout ``lattice_metric`` reads)."""
     pts = np.asarray(points)
     P = len(pts)
-    out = np.empty((P, 3), dtype=dtype)
+    out = np.empty((3, P), dtype=dtype)
     if P == 0:
         return out
     if ranges is None:
@@ -495,3 +500,285 @@ if AVAILABLE:
             if done or nfev >= max_eval:
                 break
         return x, f, nfev
+
+
+if AVAILABLE:
+    # ------------------------------------------------------------------------------------ lattice and graph
+    @_njit
+    def lattice_metric(hc, perm, h_max, h_out, gxx, gxy, gyy):
+        """Bound (``lie.bound_sym``) the unbounded H rows hc (3, P), tile order, into h_out[perm] (float64) and
+        write G = expsym(H) there: the lattice part of ``planner._prepare``.
+
+        tanh, cosh and sinh are taken through ``fexp`` (exp(m ± r)); below 1e-6 the series of
+        ``bound_sym_np`` / ``expsym_np`` are used. Branch-free in the first loop (both forms, then a
+        select) so that it vectorises; the scatter to row-major order is a second loop."""
+        P = perm.shape[0]
+        tmp = np.empty((6, P))
+        inv2 = 1.0 / (h_max * h_max)
+        for i in range(P):
+            a, b, c = np.float64(hc[0, i]), np.float64(hc[1, i]), np.float64(hc[2, i])
+            n2 = (a * a + 2.0 * b * b + c * c) * inv2
+            x = math.sqrt(max(n2, 1e-300))
+            e2 = fexp(-2.0 * x)
+            f_big = (1.0 - e2) / ((1.0 + e2) * x)
+            f_small = 1.0 - n2 / 3.0 + 2.0 * n2 * n2 / 15.0
+            f = f_small if n2 < 1e-6 else f_big
+            a *= f
+            b *= f
+            c *= f
+            mm, d = 0.5 * (a + c), 0.5 * (a - c)
+            r2 = d * d + b * b
+            r = math.sqrt(max(r2, 1e-300))
+            ep, em = fexp(mm + r), fexp(mm - r)
+            e = fexp(mm)
+            small = r2 < 1e-6
+            ech = e * (1.0 + r2 / 2.0 + r2 * r2 / 24.0 + r2 * r2 * r2 / 720.0) if small else 0.5 * (ep + em)
+            esc = e * (1.0 + r2 / 6.0 + r2 * r2 / 120.0 + r2 * r2 * r2 / 5040.0) if small else (ep - em) / (2.0 * r)
+            tmp[0, i] = a
+            tmp[1, i] = b
+            tmp[2, i] = c
+            tmp[3, i] = ech + esc * d
+            tmp[4, i] = esc * b
+            tmp[5, i] = ech - esc * d
+        for i in range(P):
+            j = perm[i]
+            h_out[j, 0] = tmp[0, i]
+            h_out[j, 1] = tmp[1, i]
+            h_out[j, 2] = tmp[2, i]
+            gxx[j] = tmp[3, i]
+            gxy[j] = tmp[4, i]
+            gyy[j] = tmp[5, i]
+
+    @_njit
+    def guard_mask(n, xmin, ymin, hx, hy, max_edge, dj, di, mirror, positive, discs, margin):
+        """``planner._guarded`` compiled: (n*n, D) True where the edge's exact segment-to-disc clearance
+        is <= margin, both directions of each undirected edge (tested once, from its positive end)."""
+        D = dj.shape[0]
+        bad = np.zeros((n * n, D), dtype=np.bool_)
+        for q in range(discs.shape[0]):
+            x, y, r = discs[q, 0], discs[q, 1], discs[q, 2]
+            reach = r + max_edge + margin
+            j0 = max(0, int(math.floor((x - reach - xmin) / hx)))
+            j1 = min(n - 1, int(math.ceil((x + reach - xmin) / hx)))
+            i0 = max(0, int(math.floor((y - reach - ymin) / hy)))
+            i1 = min(n - 1, int(math.ceil((y + reach - ymin) / hy)))
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    ax, ay = xmin + j * hx, ymin + i * hy
+                    for k in positive:
+                        ti, tj = i + di[k], j + dj[k]
+                        if ti < 0 or ti >= n or tj < 0 or tj >= n:
+                            continue
+                        ex, ey = dj[k] * hx, di[k] * hy
+                        t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
+                        t = min(max(t, 0.0), 1.0)
+                        px, py = x - (ax + t * ex), y - (ay + t * ey)
+                        if math.sqrt(px * px + py * py) - r <= margin:
+                            bad[i * n + j, k] = True
+                            bad[ti * n + tj, mirror[k]] = True
+        return bad
+
+    @_njit
+    def edge_graph(gxx, gxy, gyy, m, n, hx, hy, dj, di, mirror, positive, bad):
+        """CSR (indptr, indices, data) of the guarded search graph: Simpson's rule per edge,
+        (f(a) + f(b) + 4 f(mid)) / 6, f = sqrt(delta^T G delta), G on the half lattice (nodes at even
+        indices); edges in (node, offset) order, as ``planner._edge_costs`` + the guard's mask.
+        Each undirected edge is computed once, from its positive end, and read for both directions."""
+        D = dj.shape[0]
+        cost = np.empty((n * n, D))
+        fn = np.empty(n * n)
+        for k in positive:
+            dx, dy = dj[k] * hx, di[k] * hy
+            cxx, cxy, cyy = dx * dx, 2.0 * dx * dy, dy * dy
+            for i in range(n):
+                for j in range(n):
+                    a = 2 * i * m + 2 * j
+                    fn[i * n + j] = math.sqrt(gxx[a] * cxx + gxy[a] * cxy + gyy[a] * cyy)
+            for i in range(max(0, -di[k]), n - max(0, di[k])):
+                for j in range(max(0, -dj[k]), n - max(0, dj[k])):
+                    mid = (2 * i + di[k]) * m + 2 * j + dj[k]
+                    fm = math.sqrt(gxx[mid] * cxx + gxy[mid] * cxy + gyy[mid] * cyy)
+                    cost[i * n + j, k] = ((fn[i * n + j] + fn[(i + di[k]) * n + j + dj[k]]) + 4.0 * fm) / 6.0
+        ispos = np.zeros(D, dtype=np.bool_)
+        for k in positive:
+            ispos[k] = True
+        indptr = np.zeros(n * n + 1, dtype=np.int32)
+        indices = np.empty(n * n * D, dtype=np.int32)
+        data = np.empty(n * n * D)
+        e = 0
+        for i in range(n):
+            for j in range(n):
+                node = i * n + j
+                for k in range(D):
+                    ti, tj = i + di[k], j + dj[k]
+                    if ti < 0 or ti >= n or tj < 0 or tj >= n or bad[node, k]:
+                        continue
+                    t = ti * n + tj
+                    data[e] = cost[node, k] if ispos[k] else cost[t, mirror[k]]
+                    indices[e] = t
+                    e += 1
+                indptr[node + 1] = e
+        return indptr, indices[:e].copy(), data[:e].copy()
+
+    @_njit
+    def dijkstra(indptr, indices, data, source):
+        """Single-source shortest paths on a CSR graph (non-negative weights), binary heap with lazy
+        deletion: (dist, pred) like scipy.sparse.csgraph.dijkstra(..., return_predecessors=True)
+        (unreached: dist inf, pred -9999)."""
+        N = indptr.shape[0] - 1
+        dist = np.full(N, np.inf)
+        pred = np.full(N, -9999, dtype=np.int32)
+        done = np.zeros(N, dtype=np.bool_)
+        cap = indices.shape[0] + 1
+        hk = np.empty(cap)
+        hv = np.empty(cap, dtype=np.int32)
+        size = 1
+        hk[0], hv[0] = 0.0, source
+        dist[source] = 0.0
+        while size > 0:
+            d, u = hk[0], hv[0]
+            size -= 1
+            if size > 0:                       # move the last item to the root and sift it down
+                kk, vv = hk[size], hv[size]
+                pos = 0
+                while True:
+                    ch = 2 * pos + 1
+                    if ch >= size:
+                        break
+                    if ch + 1 < size and hk[ch + 1] < hk[ch]:
+                        ch += 1
+                    if hk[ch] < kk:
+                        hk[pos], hv[pos] = hk[ch], hv[ch]
+                        pos = ch
+                    else:
+                        break
+                hk[pos], hv[pos] = kk, vv
+            if done[u]:
+                continue
+            done[u] = True
+            for e in range(indptr[u], indptr[u + 1]):
+                v = indices[e]
+                nd = d + data[e]
+                if nd < dist[v]:
+                    dist[v] = nd
+                    pred[v] = u
+                    pos = size                 # push and sift up
+                    size += 1
+                    while pos > 0:
+                        par = (pos - 1) // 2
+                        if hk[par] > nd:
+                            hk[pos], hv[pos] = hk[par], hv[par]
+                            pos = par
+                        else:
+                            break
+                    hk[pos], hv[pos] = nd, v
+        return dist, pred
+
+    @_njit
+    def chain(pred, s, t):
+        """Nodes from s to t following pred (pred points towards t, the tree's root)."""
+        n = 1
+        u = s
+        while u != t:
+            u = pred[u]
+            n += 1
+        out = np.empty(n, dtype=np.int64)
+        u = s
+        for i in range(n):
+            out[i] = u
+            if u != t:
+                u = pred[u]
+        return out
+
+
+if AVAILABLE:
+    # ------------------------------------------------------------------------------------ exact path cost
+    @_njit
+    def path_samples(path, step):
+        """Midpoint samples of a polyline, sub-steps <= step per segment: points q (Q,2), steps d (Q,2)
+        (``planner._exact_cost``'s sampling: k = max(ceil(|seg| / step), 1), q at (t + 1/2) / k)."""
+        S = path.shape[0] - 1
+        ks = np.empty(S, dtype=np.int64)
+        total = 0
+        for i in range(S):
+            sx, sy = path[i + 1, 0] - path[i, 0], path[i + 1, 1] - path[i, 1]
+            ks[i] = max(int(math.ceil(math.sqrt(sx * sx + sy * sy) / step)), 1)
+            total += ks[i]
+        q = np.empty((total, 2))
+        d = np.empty((total, 2))
+        e = 0
+        for i in range(S):
+            sx, sy = path[i + 1, 0] - path[i, 0], path[i + 1, 1] - path[i, 1]
+            k = ks[i]
+            for t in range(k):
+                f = (t + 0.5) / k
+                q[e, 0] = path[i, 0] + f * sx
+                q[e, 1] = path[i, 1] + f * sy
+                d[e, 0] = sx / k
+                d[e, 1] = sy / k
+                e += 1
+        return q, d
+
+    @_njit
+    def metric_length(h, d, h_max):
+        """sum_q sqrt(d_q^T expsym(bound_sym(H_q)) d_q) for unbounded H rows h (3, Q), float64, with
+        libm's tanh / cosh / sinh / exp (``bound_sym_np`` and ``expsym_np`` term by term)."""
+        total = 0.0
+        inv2 = 1.0 / (h_max * h_max)
+        for i in range(d.shape[0]):
+            a, b, c = h[0, i], h[1, i], h[2, i]
+            n2 = (a * a + 2.0 * b * b + c * c) * inv2
+            if n2 < 1e-6:
+                f = 1.0 - n2 / 3.0 + 2.0 * n2 * n2 / 15.0
+            else:
+                x = math.sqrt(n2)
+                f = math.tanh(x) / x
+            a *= f
+            b *= f
+            c *= f
+            mm, dl = 0.5 * (a + c), 0.5 * (a - c)
+            r2 = dl * dl + b * b
+            if r2 < 1e-6:
+                ch = 1.0 + r2 / 2.0 + r2 * r2 / 24.0 + r2 * r2 * r2 / 720.0
+                sc = 1.0 + r2 / 6.0 + r2 * r2 / 120.0 + r2 * r2 * r2 / 5040.0
+            else:
+                r = math.sqrt(r2)
+                ch = math.cosh(r)
+                sc = math.sinh(r) / r
+            e = math.exp(mm)
+            gxx, gxy, gyy = e * ch + e * sc * dl, e * sc * b, e * ch - e * sc * dl
+            dx, dy = d[i, 0], d[i, 1]
+            total += math.sqrt(gxx * dx * dx + 2.0 * gxy * dx * dy + gyy * dy * dy + 1e-300)
+        return total
+
+    # ------------------------------------------------------------------------------------ grid entry
+    @_njit
+    def entry_node(px, py, xmin, ymin, hx, hy, n, radius, discs, margin, guard):
+        """The grid node a point joins (``planner._entry_node``): the nearest node within ``radius``
+        (box) whose straight segment from the point has exact clearance > margin to every disc (when
+        ``guard``); -1 if none."""
+        j0 = max(0, int(math.floor((px - radius - xmin) / hx)))
+        j1 = min(n - 1, int(math.ceil((px + radius - xmin) / hx)))
+        i0 = max(0, int(math.floor((py - radius - ymin) / hy)))
+        i1 = min(n - 1, int(math.ceil((py + radius - ymin) / hy)))
+        best, best_d = -1, np.inf
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                nx, ny = xmin + j * hx, ymin + i * hy
+                dist = math.hypot(nx - px, ny - py)
+                if dist >= best_d:
+                    continue
+                ok = True
+                if guard:
+                    ex, ey = nx - px, ny - py
+                    den = ex * ex + ey * ey
+                    for q in range(discs.shape[0]):
+                        cx, cy, r = discs[q, 0], discs[q, 1], discs[q, 2]
+                        t = ((cx - px) * ex + (cy - py) * ey) / den if den > 0 else 0.0
+                        t = min(max(t, 0.0), 1.0)
+                        if math.hypot(cx - (px + t * ex), cy - (py + t * ey)) - r <= margin:
+                            ok = False
+                            break
+                if ok:
+                    best, best_d = i * n + j, dist
+        return best

@@ -23,6 +23,7 @@ import torch
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from . import jit
 from .checkpoint import SHIPPED, load_checkpoint
 from .cost import path_cost, polyline_cost
 from .fastfield import (NumpyParams, SlotTables, bound_sym_np, compose_tables, expsym_np, is_plain_metricnet,
@@ -107,13 +108,19 @@ class _Lattice:
         self.valid_flat = np.flatnonzero(valid.ravel())
         self.mirror = [self.offsets.index((-dj, -di)) for dj, di in self.offsets]
         self.positive = [k for k, (dj, di) in enumerate(self.offsets) if (di, dj) > (0, 0)]
+        self.dj, self.di = off[:, 0].astype(np.int64), off[:, 1].astype(np.int64)
+        self.mirror_arr = np.array(self.mirror, dtype=np.int64)
+        self.positive_arr = np.array(self.positive, dtype=np.int64)
         self._tiles: dict = {}
 
     def tiles(self, half: bool, side: int):
-        """Tile order of the half lattice (half=True) or of the nodes: (permutation, ranges), cached."""
+        """Tile order of the half lattice (half=True) or of the nodes: (permutation, ranges, the points
+        in that order), cached."""
         key = (half, side)
         if key not in self._tiles:
-            self._tiles[key] = lattice_tiles(self.m if half else self.n, side)
+            perm, ranges = lattice_tiles(self.m if half else self.n, side)
+            pts = (self.half_points if half else self.nodes)[perm]
+            self._tiles[key] = (perm, ranges, pts)
         return self._tiles[key]
 
     def node_to_half(self, h: torch.Tensor) -> torch.Tensor:
@@ -157,10 +164,10 @@ class _Lattice:
 
 
 class _Prepared:
-    """Per-scene cache: H on the half lattice, guarded edge costs and the CSR graph."""
+    """Per-scene cache: H on the half lattice, guarded edge costs and the graph as CSR arrays."""
 
-    def __init__(self, h_half, graph: csr_matrix, t_field: float, t_graph: float, tables=None):
-        self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
+    def __init__(self, h_half, csr: tuple, t_field: float, t_graph: float, tables=None):
+        self.h_half, self.csr, self.t_field, self.t_graph = h_half, csr, t_field, t_graph
         self.tables = tables          # fastfield.SlotTables of the scene (stock MetricNet), else None
         self.trees: dict[int, tuple] = {}   # goal node -> (dist, pred) of Dijkstra from the goal
         self.goal_node = None         # (entry node of the goal,) once computed
@@ -170,7 +177,7 @@ class MetricPlanner:
     """Plans geodesics of the learned metric G(s) = exp(H(s)) on a grid, then refines and verifies them."""
 
     OPTIONS = ("grid_size", "neighbourhood", "guard", "guard_margin", "robot_radius", "refine", "refine_iters",
-               "cost_step", "cache_size", "field_resolution", "search_stride")
+               "cost_step", "cache_size", "field_resolution", "search_stride", "backend")
 
     def __init__(self, model: MetricNet, meta: dict | None = None, **options):
         self.model = model.double().eval()
@@ -184,6 +191,7 @@ class MetricPlanner:
         self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 10, 0.01, 8
         self.field_resolution = "node"
         self.search_stride = 2        # search graph on every 2nd lattice node; edge midpoints on the lattice
+        self.backend = "auto"         # compiled kernels (core.jit) when numba is there, else numpy; same results
         self._fast = is_plain_metricnet(self.model)   # numpy composer applies (else the model's lie_field)
         self._np_params = None                        # numpy Encoder+Router, used when it matches torch
         if self._fast:
@@ -225,12 +233,15 @@ class MetricPlanner:
             "cache_size": lambda v: isinstance(v, int) and 1 <= v <= 1024,
             "field_resolution": lambda v: v in ("node", "half"),
             "search_stride": lambda v: v in (1, 2) and not isinstance(v, bool),
+            "backend": lambda v: v in ("auto", "numpy") or (v == "jit" and jit.AVAILABLE),
         }
         limits = {"grid_size": "an int in [11, 1001]", "neighbourhood": "8 or 16", "guard": "a bool",
                   "refine": "a bool", "guard_margin": "a number in [0, 1)", "robot_radius": "a number in [0, 10)",
                   "refine_iters": "an int in [0, 1000]", "cost_step": "a number in [1e-4, 1]",
                   "cache_size": "an int in [1, 1024]", "field_resolution": "'node' or 'half'",
-                  "search_stride": "1 or 2"}
+                  "search_stride": "1 or 2",
+                  "backend": "'auto', 'numpy' or 'jit' (" + ("available" if jit.AVAILABLE else
+                                                           f"not available here: {jit.WHY_NOT}") + ")"}
         for k, v in options.items():
             if not checks[k](v):
                 raise ValueError(f"planner option {k}={v!r} rejected: must be {limits[k]}")
@@ -238,6 +249,15 @@ class MetricPlanner:
             setattr(self, k, int(v) if k in ("grid_size", "neighbourhood", "search_stride") else v)
         if options:
             self._cache.clear()
+
+    @property
+    def compiled(self) -> bool:
+        """True when this planner runs the compiled kernels of core.jit (option ``backend``)."""
+        return self.backend == "jit" or (self.backend == "auto" and jit.AVAILABLE)
+
+    @property
+    def _kernels(self) -> str:
+        return "jit" if self.compiled else "numpy"
 
     def clear_cache(self) -> None:
         """Forget every cached per-scene field and graph (the next plan on any scene starts cold)."""
@@ -261,7 +281,8 @@ class MetricPlanner:
         gx, gy = np.meshgrid(xs, ys, indexing="xy")
         pts = np.stack([gx.ravel(), gy.ravel()], -1)
         if self._fast:
-            h = bound_sym_np(compose_tables(self._tables(scene, scene.goal), pts, np.float64), self.model.cfg.h_max)
+            h = bound_sym_np(compose_tables(self._tables(scene, scene.goal), pts, np.float64, backend=self._kernels),
+                             self.model.cfg.h_max)
             gxx, gxy, gyy = expsym_np(h)
             return np.stack([gxx, gxy, gxy, gyy], -1).reshape(len(ys), len(xs), 2, 2)
         with torch.no_grad():
@@ -288,6 +309,13 @@ class MetricPlanner:
         if prep.tables is None:
             with torch.no_grad():
                 return float(path_cost(metric(), torch.as_tensor(path), step=self.cost_step))
+        many = prep.tables.K > 8
+        if self.compiled:
+            q, d = jit.path_samples(np.ascontiguousarray(path, dtype=np.float64), float(self.cost_step))
+            step = 64 if many else len(q)
+            ranges = [(i, min(i + step, len(q))) for i in range(0, len(q), step)]
+            h = jit.compose_rows(prep.tables, q, np.float64, ranges=ranges, cutoff=EXACT_CUTOFF if many else 0.0)
+            return float(jit.metric_length(h, d, float(self.model.cfg.h_max)))
         seg = path[1:] - path[:-1]
         lens = np.hypot(seg[:, 0], seg[:, 1])
         k = np.maximum(np.ceil(lens / self.cost_step), 1).astype(np.intp)     # sub-steps per segment
@@ -298,10 +326,9 @@ class MetricPlanner:
         d = seg[idx] / k[idx][:, None]
         # consecutive samples along the path form compact blocks; terms below 1e-15 on a whole block are
         # skipped (H changes by < 2e-14 per keypoint: exact in float64 for every practical purpose)
-        many = prep.tables.K > 8
         step = 64 if many else len(q)
         ranges = [(i, min(i + step, len(q))) for i in range(0, len(q), step)]
-        h = bound_sym_np(compose_tables(prep.tables, q, np.float64, ranges=ranges,
+        h = bound_sym_np(compose_tables(prep.tables, q, np.float64, ranges=ranges, backend=self._kernels,
                                         cutoff=EXACT_CUTOFF if many else 0.0, threads=1), self.model.cfg.h_max)
         gxx, gxy, gyy = expsym_np(h)
         return float(np.sqrt(gxx * d[:, 0] ** 2 + 2.0 * gxy * d[:, 0] * d[:, 1] + gyy * d[:, 1] ** 2 + 1e-300).sum())
@@ -340,28 +367,49 @@ class MetricPlanner:
         half = self.search_stride == 2 or self.field_resolution == "half"
         pts = lat.half_points if half else lat.nodes
         tables = None
+        h_half = None
         if self._fast:
             tables = self._tables(scene, goal)
-            perm, ranges = lat.tiles(half, 32 if tables.K <= 8 else 16)
-            h = np.empty((len(pts), 3))
-            h[perm] = compose_tables(tables, pts[perm], np.float32, ranges=ranges, cutoff=FIELD_CUTOFF)
-            h = bound_sym_np(h, self.model.cfg.h_max)
+            perm, ranges, tile_pts = lat.tiles(half, 32 if tables.K <= 8 else 16)
+            if half and self.compiled:          # compiled: bound, expsym and the scatter to row-major in one pass
+                hc = jit.compose_rows(tables, tile_pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF)
+                h_half = np.empty((len(pts), 3))
+                gxx, gxy, gyy = np.empty(len(pts)), np.empty(len(pts)), np.empty(len(pts))
+                jit.lattice_metric(hc, perm, float(self.model.cfg.h_max), h_half, gxx, gxy, gyy)
+            else:
+                h = np.empty((len(pts), 3))
+                h[perm] = compose_tables(tables, tile_pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF,
+                                         backend=self._kernels)
+                h = bound_sym_np(h, self.model.cfg.h_max)
         else:
             obs, g = self._tensors(scene, goal)
             with torch.no_grad():
                 h = self._model32.lie_field(obs.float(), g.float(), torch.as_tensor(pts).float()).double().numpy()
-        h_half = h if half else _node_to_half(h, lat.n)
-        gxx, gxy, gyy = expsym_np(h_half)
+        if h_half is None:
+            h_half = h if half else _node_to_half(h, lat.n)
+            gxx, gxy, gyy = expsym_np(h_half)
         t1 = time.perf_counter()
-        cost = _edge_costs(lat, gxx, gxy, gyy)
-        if self.guard:
-            keep = ~self._guarded(lat, inflate(scene.obstacles, self.robot_radius)).ravel()[lat.valid_flat]
-            c = np.concatenate([[0], np.cumsum(keep)])
-            graph = csr_matrix((cost[keep], lat.dst[keep], c[lat.indptr]), shape=(lat.n * lat.n,) * 2)
+        discs = inflate(scene.obstacles, self.robot_radius)
+        if self.compiled:
+            if self.guard and len(discs):
+                xmin, _, ymin, _ = lat.bounds
+                bad = jit.guard_mask(lat.n, float(xmin), float(ymin), lat.hx, lat.hy, lat.max_edge, lat.dj, lat.di,
+                                     lat.mirror_arr, lat.positive_arr, np.ascontiguousarray(discs, dtype=np.float64),
+                                     float(self.guard_margin))
+            else:
+                bad = np.zeros((lat.n * lat.n, len(lat.offsets)), dtype=bool)
+            csr = jit.edge_graph(gxx, gxy, gyy, lat.m, lat.n, lat.hx, lat.hy, lat.dj, lat.di, lat.mirror_arr,
+                                 lat.positive_arr, bad)
         else:
-            graph = csr_matrix((cost, lat.dst, lat.indptr), shape=(lat.n * lat.n,) * 2)
+            cost = _edge_costs(lat, gxx, gxy, gyy)
+            if self.guard:
+                keep = ~self._guarded(lat, discs).ravel()[lat.valid_flat]
+                c = np.concatenate([[0], np.cumsum(keep)])
+                csr = (c[lat.indptr], lat.dst[keep], cost[keep])
+            else:
+                csr = (lat.indptr, lat.dst, cost)
         t2 = time.perf_counter()
-        prep = _Prepared(h_half, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables)
+        prep = _Prepared(h_half, csr, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables)
         self._cache[key] = prep
         while len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
@@ -472,13 +520,15 @@ class MetricPlanner:
             # start on this scene: it is cached with the scene's graph
             tree = prep.trees.get(t_node)
             if tree is None:
-                tree = prep.trees[t_node] = dijkstra(prep.graph, directed=True, indices=t_node,
-                                                     return_predecessors=True)
+                tree = prep.trees[t_node] = _shortest_tree(prep.csr, t_node, self.compiled)
             dist, pred = tree
             if math.isfinite(dist[s_node]):
-                chain = [s_node]
-                while chain[-1] != t_node:
-                    chain.append(int(pred[chain[-1]]))
+                if self.compiled:
+                    chain = jit.chain(pred, s_node, t_node)
+                else:
+                    chain = [s_node]
+                    while chain[-1] != t_node:
+                        chain.append(int(pred[chain[-1]]))
                 grid_path = np.vstack([start, lat.nodes[chain], goal])
         timings["search"] = (time.perf_counter() - t0) * 1e3
         if grid_path is None:
@@ -518,6 +568,12 @@ class MetricPlanner:
 
     def _entry_node(self, lat: _Lattice, p: np.ndarray, discs: np.ndarray) -> int | None:
         """The grid node a point joins: nearest node reachable by a straight segment that passes the guard."""
+        if self.compiled:
+            xmin, _, ymin, _ = lat.bounds
+            node = jit.entry_node(float(p[0]), float(p[1]), float(xmin), float(ymin), lat.hx, lat.hy, lat.n,
+                                  2.5 * max(lat.hx, lat.hy), np.ascontiguousarray(discs, dtype=np.float64).reshape(-1, 3),
+                                  float(self.guard_margin), bool(self.guard))
+            return None if node < 0 else int(node)
         near = lat.nodes_near(p, 2.5 * max(lat.hx, lat.hy))
         if len(near) == 0:
             return None
@@ -536,13 +592,22 @@ class MetricPlanner:
         and segment midpoints outside the discs grown by twice the guard margin plus the sag a
         half-segment can have inside that circle; the caller verifies the result with exact geometry.
         """
-        n = int(np.clip(len(path) * self.search_stride, 8, 64))
+        n = min(max(len(path) * self.search_stride, 8), 64)
         init = resample_polyline(path, n)
         spacing = polyline_length(init) / (n - 1)
         r = discs[:, 2]
         radii = r + 2 * self.guard_margin + spacing * spacing / (32.0 * np.maximum(r, 1e-6))
         obj = PathObjective(prep.h_half, lat.bounds, lat.m, init[0], init[-1], discs[:, :2], radii)
-        return refine_path(obj, init, self.refine_iters)
+        return refine_path(obj, init, self.refine_iters, backend=self._kernels)
+
+
+def _shortest_tree(csr: tuple, source: int, compiled: bool):
+    """(dist, pred) of Dijkstra from ``source`` on the CSR arrays: compiled, or scipy's csgraph."""
+    indptr, indices, data = csr
+    if compiled:
+        return jit.dijkstra(indptr, indices, data, source)
+    graph = csr_matrix((data, indices, indptr), shape=(len(indptr) - 1,) * 2)
+    return dijkstra(graph, directed=True, indices=source, return_predecessors=True)
 
 
 def _node_to_half(h: np.ndarray, n: int) -> np.ndarray:

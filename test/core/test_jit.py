@@ -136,3 +136,125 @@ def test_planner_plans_the_same_with_and_without_the_compiled_kernels():
         assert a[0] and b[0]
         # float32 lattice fields differ in the last bits between the two composers; the plans agree
         assert abs(a[1] - b[1]) < 1e-4 * a[1] and abs(a[2] - b[2]) < 1e-3 * a[2]
+
+
+# ---------------------------------------------------------------------------- planner kernels
+from metric_planner_ros.core import Scene                                   # noqa: E402
+from metric_planner_ros.core.fastfield import bound_sym_np, expsym_np        # noqa: E402
+from metric_planner_ros.core.planner import _edge_costs, _shortest_tree       # noqa: E402
+from metric_planner_ros.core.suites import load_named_suite                   # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def twin_planners():
+    jp = MetricPlanner.load(backend="jit")
+    npl = MetricPlanner.load(backend="numpy")
+    return jp, npl
+
+
+def _scenes(n=12):
+    return [Scene.from_dict(d) for d in load_named_suite("paper")][:n]
+
+
+def test_lattice_metric_is_bound_sym_then_expsym():
+    rng = np.random.default_rng(5)
+    P = 5000
+    h = (rng.normal(size=(P, 3)) * np.array([1.0, 1.0, 1.0]) * rng.choice([1e-5, 0.3, 5.0, 40.0], (P, 1)))
+    hc = np.ascontiguousarray(h.T.astype(np.float32))
+    perm = rng.permutation(P)
+    out = np.empty((P, 3))
+    g = [np.empty(P) for _ in range(3)]
+    jit.lattice_metric(hc, perm, 20.0, out, *g)
+    ref = bound_sym_np(hc.T.astype(np.float64).copy(), 20.0)
+    assert np.max(np.abs(out[perm] - ref)) < 1e-12 * 20
+    ref_g = expsym_np(ref)
+    scale = np.abs(ref_g[0]) + np.abs(ref_g[2])        # the matrix's size (an off-diagonal entry can be ~0)
+    for a, b in zip(g, ref_g):
+        assert np.max(np.abs(a[perm] - b) / scale) < 1e-10
+
+
+def test_compiled_graph_guard_and_dijkstra_match_the_numpy_ones(twin_planners):
+    jp, npl = twin_planners
+    for scene in _scenes():
+        goal = np.asarray(scene.goal, float)
+        lat = jp._lattice(scene.bounds)
+        a, b = jp._prepare(scene, goal, lat), npl._prepare(scene, goal, npl._lattice(scene.bounds))
+        assert np.array_equal(a.csr[0], b.csr[0]) and np.array_equal(a.csr[1], b.csr[1])
+        assert np.max(np.abs(a.csr[2] - b.csr[2]) / b.csr[2]) < 1e-5        # float32 fields, two composers
+        src = lat.node_of(scene.start)
+        d1, p1 = _shortest_tree(b.csr, src, True)
+        d0, p0 = _shortest_tree(b.csr, src, False)
+        fin = np.isfinite(d0)
+        assert np.array_equal(fin, np.isfinite(d1)) and fin.sum() > lat.n
+        assert np.max(np.abs(d1[fin] - d0[fin])) < 1e-12 * np.max(d0[fin])
+        assert np.all(p1[~fin] == -9999) and p1[src] == -9999
+        # the compiled tree's predecessors are shortest: dist(v) = dist(pred v) + w(pred v, v)
+        indptr, indices, data = b.csr
+        for v in np.flatnonzero(fin)[::97]:
+            if v == src:
+                continue
+            u = p1[v]
+            row = slice(indptr[u], indptr[u + 1])
+            w = data[row][indices[row] == v]
+            assert len(w) == 1 and abs(d1[u] + w[0] - d1[v]) < 1e-12 * max(d1[v], 1.0)
+
+
+def test_compiled_guard_mask_is_the_numpy_guard():
+    pl = MetricPlanner.load(backend="jit")
+    rng = np.random.default_rng(2)
+    lat = pl._lattice((-1.0, 1.0, -1.0, 1.0))
+    xmin, _, ymin, _ = lat.bounds
+    for _ in range(5):
+        discs = np.column_stack([rng.uniform(-1.2, 1.2, (6, 2)), rng.uniform(0.01, 0.4, 6)])
+        ref = pl._guarded(lat, discs).reshape(lat.n * lat.n, -1)
+        got = jit.guard_mask(lat.n, xmin, ymin, lat.hx, lat.hy, lat.max_edge, lat.dj, lat.di, lat.mirror_arr,
+                             lat.positive_arr, discs, 0.002)
+        assert ref.any() and np.array_equal(got, ref)
+
+
+def test_compiled_edge_costs_are_the_numpy_simpson_costs():
+    pl = MetricPlanner.load(backend="jit")
+    lat = pl._lattice((-1.0, 1.0, -1.0, 1.0))
+    rng = np.random.default_rng(4)
+    h = rng.normal(size=(lat.m * lat.m, 3)) * 0.5
+    g = expsym_np(h)
+    ref = _edge_costs(lat, *g)
+    no_guard = np.zeros((lat.n * lat.n, len(lat.offsets)), dtype=bool)
+    indptr, indices, data = jit.edge_graph(*g, lat.m, lat.n, lat.hx, lat.hy, lat.dj, lat.di, lat.mirror_arr,
+                                           lat.positive_arr, no_guard)
+    assert np.array_equal(indptr, lat.indptr) and np.array_equal(indices, lat.dst)
+    assert np.max(np.abs(data - ref) / ref) < 1e-14
+
+
+def test_compiled_entry_node_and_exact_cost_match_numpy(twin_planners):
+    jp, npl = twin_planners
+    rng = np.random.default_rng(8)
+    for scene in _scenes():
+        lat = jp._lattice(scene.bounds)
+        discs = np.asarray(scene.obstacles, float).reshape(-1, 3)
+        for p in rng.uniform(-1, 1, (20, 2)):
+            assert jp._entry_node(lat, p, discs) == npl._entry_node(lat, p, discs)
+        goal = np.asarray(scene.goal, float)
+        path = np.vstack([scene.start, rng.uniform(-1, 1, (5, 2)), goal])
+        a = jp._exact_cost(jp._prepare(scene, goal, lat), None, path)
+        b = npl._exact_cost(npl._prepare(scene, goal, npl._lattice(scene.bounds)), None, path)
+        assert abs(a - b) < 1e-12 * b
+
+
+def test_compiled_and_numpy_planners_plan_alike(twin_planners):
+    jp, npl = twin_planners
+    for scene in _scenes():
+        a, b = jp.plan(scene), npl.plan(scene)
+        assert a.success and b.success and a.reason == b.reason
+        assert abs(a.cost - b.cost) < 1e-4 * b.cost and abs(a.length - b.length) < 1e-3 * b.length
+        assert a.clearance > 0 and b.clearance > 0
+
+
+def test_backend_option_is_validated():
+    pl = MetricPlanner.load()
+    assert pl.compiled
+    with pytest.raises(ValueError, match="backend"):
+        pl.configure(backend="gpu")
+    assert pl.backend == "auto"
+    pl.configure(backend="numpy")
+    assert not pl.compiled
