@@ -138,6 +138,9 @@ def run_suite(scenes, methods: dict, reps: int, warmup: int, reps_of=None, log=p
 # ---------------------------------------------------------------------------- sections
 def section_suite(cfg, avail, ours: Ours, scenes, reps, rrt_budgets, log, floor=False) -> dict:
     methods = {"ours (cold: field+graph+search+refine+verify)": ours.cold, "ours (warm: cached scene)": ours.warm}
+    if ours.planner.compiled:       # the same planner without numba (backend="numpy"), for reference
+        plain = Ours(cfg.checkpoint, grid_size=cfg.grid, backend="numpy")
+        methods["numpy kernels (ours without numba), cold"] = plain.cold
     methods.update(peer_methods(cfg, avail, cfg.grid, rrt_budgets))
     if floor:
         bare = {}
@@ -254,7 +257,9 @@ def section_profile(cfg, log) -> dict:
     stage_time: dict[str, float] = {}
     names = {"_prepare", "_refine", "dijkstra", "_exact_cost", "path_cost", "compose_tables", "compose_lie",
              "lie_field", "slot_params", "_tables", "_edge_costs", "_guarded", "expsym_np", "expsym", "lbfgs",
-             "value_grad", "_entry_node", "polyline_clearance", "csr_matrix", "minimize", "step"}
+             "value_grad", "_entry_node", "polyline_clearance", "csr_matrix", "minimize", "step",
+             "compose_rows", "lattice_metric", "guard_mask", "edge_graph", "refine_lbfgs", "_shortest_tree",
+             "path_samples", "metric_length", "entry_node"}
 
     def key(frame):
         return f"{frame.function} ({Path(frame.file_path or '?').name}:{frame.line_no})"

@@ -299,6 +299,15 @@ if AVAILABLE:
         return ch, sc, (ch - sc) / (2.0 * r2)
 
     @_njit
+    def _bilinear(h, k, m, c, tx, ty, sc0, sc1):
+        """Component c of the field bilinearly at cell k (fractions tx, ty), and its x / y derivatives."""
+        f00, f01, f10, f11 = h[k, c], h[k + 1, c], h[k + m, c], h[k + m + 1, c]
+        tp = f01 - f00
+        bt = f11 - f10
+        cxy = tp + ty * (bt - tp)
+        return f00 + ty * (f10 - f00) + tx * cxy, cxy * sc0, ((f10 - f00) + tx * (bt - tp)) * sc1
+
+    @_njit
     def path_value_grad(p, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, grad):
         """``fastrefine.PathObjective.value_grad`` compiled: J(p), and dJ/dp written into grad (N,2)."""
         N = p.shape[0]
@@ -320,18 +329,9 @@ if AVAILABLE:
                 ix, iy = int(fx), int(fy)
                 tx, ty = fx - ix, fy - iy
                 k = iy * m + ix
-                hv = np.empty(3)
-                hxv = np.empty(3)
-                hyv = np.empty(3)
-                for c in range(3):
-                    f00, f01, f10, f11 = h[k, c], h[k + 1, c], h[k + m, c], h[k + m + 1, c]
-                    tp = f01 - f00
-                    bt = f11 - f10
-                    cxy = tp + ty * (bt - tp)
-                    hv[c] = f00 + ty * (f10 - f00) + tx * cxy
-                    hxv[c] = cxy * sc0
-                    hyv[c] = ((f10 - f00) + tx * (bt - tp)) * sc1
-                ha, hb, hc = hv[0], hv[1], hv[2]
+                ha, hax, hay = _bilinear(h, k, m, 0, tx, ty, sc0, sc1)
+                hb, hbx, hby = _bilinear(h, k, m, 1, tx, ty, sc0, sc1)
+                hc, hcx, hcy = _bilinear(h, k, m, 2, tx, ty, sc0, sc1)
                 mm, dl = 0.5 * (ha + hc), 0.5 * (ha - hc)
                 ch, sc, dsc = _cosh_sinhc(dl * dl + hb * hb)
                 e = math.exp(mm)
@@ -346,8 +346,8 @@ if AVAILABLE:
                 d0 = (Q + dQ_dl) * 0.25 * inv
                 d2 = (Q - dQ_dl) * 0.25 * inv
                 d1 = 2.0 * (dT2 * hb + esc * be) * 0.25 * inv
-                gqx = d0 * hxv[0] + d1 * hxv[1] + d2 * hxv[2]
-                gqy = d0 * hyv[0] + d1 * hyv[1] + d2 * hyv[2]
+                gqx = d0 * hax + d1 * hbx + d2 * hcx
+                gqy = d0 * hay + d1 * hby + d2 * hcy
                 grad[i, 0] += w0 * gqx
                 grad[i, 1] += w0 * gqy
                 grad[i + 1, 0] += w1 * gqx

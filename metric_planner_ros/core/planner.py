@@ -203,6 +203,19 @@ class MetricPlanner:
         self._lattices: dict[tuple, _Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
         self.configure(**options)
+        if self.compiled:
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's on-disk cache) every kernel a plan runs, on a tiny scene, so that
+        the first real request is not the one that pays for it. Changes no state of this planner."""
+        tmp = copy.copy(self)
+        tmp._lattices, tmp._cache = {}, OrderedDict()
+        tmp.grid_size, tmp.refine, tmp.refine_iters = 21, True, 2
+        scene = Scene(name="warm-up", bounds=(-1.0, 1.0, -1.0, 1.0), start=np.array([-0.8, -0.8]),
+                      goal=np.array([0.8, 0.8]), obstacles=np.array([[0.0, 0.05, 0.2]]))
+        tmp.plan(scene)
+        tmp.metric_field(scene, np.linspace(-1, 1, 3), np.linspace(-1, 1, 3))
 
     # ------------------------------------------------------------------ construction
     @classmethod

@@ -122,6 +122,26 @@ def test_path_round_trip_and_headings():
     np.testing.assert_allclose(yaws, [0.0, math.pi / 2, math.pi / 2, math.pi, math.pi], atol=1e-12)
     empty = conv.path_to_msg(np.zeros((0, 2)), 'map')
     assert empty.poses == [] and conv.path_from_msg(empty).shape == (0, 2)
+    one = conv.path_to_msg(np.array([[0.5, -0.5]]), 'odom')
+    assert len(one.poses) == 1 and one.poses[0].header.frame_id == 'odom'
+
+
+def test_path_headings_face_the_next_distinct_waypoint():
+    rng = np.random.default_rng(0)
+    pts = np.round(rng.uniform(-1, 1, (40, 2)), 1)
+    pts[[0, 5, 6, 20]] = pts[[1, 4, 5, 19]]            # repeated waypoints, also the very first one
+    pts[-1] = pts[-2]
+    ref, yaw = [], 0.0                                  # the definition, one waypoint at a time
+    for i in range(len(pts)):
+        if i + 1 < len(pts) and np.any(pts[i + 1] != pts[i]):
+            yaw = math.atan2(*(pts[i + 1] - pts[i])[::-1])
+        ref.append(yaw)
+    np.testing.assert_allclose(conv.path_yaws(pts), ref, atol=1e-12)
+    msg = conv.path_to_msg(pts, 'map')
+    got = [conv.quaternion_to_yaw(p.pose.orientation) for p in msg.poses]
+    np.testing.assert_allclose(np.cos(got), np.cos(ref), atol=1e-12)
+    np.testing.assert_allclose(np.sin(got), np.sin(ref), atol=1e-12)
+    np.testing.assert_allclose(conv.path_from_msg(msg), pts)
 
 
 # ---------------------------------------------------------------------------------- metric field
