@@ -384,10 +384,10 @@ def _sequential(seq) -> list:
 
 
 def _run(layers, x):
+    """Linear / SiLU layers on rows x (callers silence exp overflow: SiLU(-large) is -0 either way)."""
     for layer in layers:
         if layer == "silu":
-            with np.errstate(over="ignore"):
-                x = x / (1.0 + np.exp(-x))
+            x = x / (1.0 + np.exp(-x))
         else:
             w, b = layer
             x = x @ w.T + b
@@ -399,8 +399,7 @@ def _softplus(x):
 
 
 def _sigmoid(x):
-    with np.errstate(over="ignore"):
-        return 1.0 / (1.0 + np.exp(-x))
+    return 1.0 / (1.0 + np.exp(-x))
 
 
 def _softmax(x):
@@ -424,10 +423,21 @@ class NumpyParams:
         self.body = _sequential(rt.body)
         self.heads = {k: _sequential([rt.heads[k]]) for k in Router.HEADS}
         self.dims = dict(Router.HEADS)
+        # all heads read the same body output: one matrix product, then column blocks per head
+        self.head_w = np.concatenate([self.heads[k][0][0] for k in Router.HEADS], 0)
+        self.head_b = np.concatenate([np.broadcast_to(self.heads[k][0][1], self.heads[k][0][0].shape[:1])
+                                      for k in Router.HEADS], 0)
+        sizes = [self.heads[k][0][0].shape[0] for k in Router.HEADS]
+        ends = np.cumsum(sizes)
+        self.head_cols = {k: (int(e - n), int(e)) for k, n, e in zip(Router.HEADS, sizes, ends)}
         self.cfg = model.cfg
         self.dir_mask = model.dir_mask.detach().cpu().numpy().astype(bool)
 
     def __call__(self, obstacles, goal):
+        with np.errstate(over="ignore"):
+            return self._params(obstacles, goal)
+
+    def _params(self, obstacles, goal):
         obs = np.asarray(obstacles, np.float64).reshape(-1, 3)
         g = np.asarray(goal, np.float64).reshape(2)
         n = len(obs)
@@ -448,7 +458,8 @@ class NumpyParams:
         e = _run(self.mlp, tf)
         h = _run(self.body, e)
         K, S, eps = n + 1, self.cfg.n_slots, self.cfg.eps
-        out = {k: _run(layers, h).reshape(K, S, -1) for k, layers in self.heads.items()}
+        allh = h @ self.head_w.T + self.head_b
+        out = {k: allh[:, a:b].reshape(K, S, -1) for k, (a, b) in self.head_cols.items()}
         logits = np.where(self.dir_mask[None], out["w_dir"], -np.inf)
         p = {
             "amplitude": _softplus(out["amplitude"][..., 0]) + eps,

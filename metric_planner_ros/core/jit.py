@@ -249,8 +249,14 @@ class JitTables:
         if key not in self._by_dtype:
             t = self.tab
             c = lambda a: np.ascontiguousarray(a, dtype=dtype)
+            wg, wo = t.wg.copy(), t.wo.copy()
+            if t.goal_last and np.array_equal(t.cg[-1], t.co[-1]):
+                # the goal keypoint's two kernels have the same centre (the goal) and scale (r_hat): one
+                # kernel with weight wg + wo; its keypoint-centred term is then off (no normals computed)
+                wg[-1] += wo[-1]
+                wo[-1] = 0.0
             self._by_dtype[key] = (c(t.keypoints[:, 0]), c(t.keypoints[:, 1]), dtype(t.goal[0]), dtype(t.goal[1]),
-                                   c(t.wg), c(t.wo), c(t.hp), c(t.cg), c(t.co), c(t.blend),
+                                   c(wg), c(wo), c(t.hp), c(t.cg), c(t.co), c(t.blend),
                                    np.arange(t.wg.shape[1]) % 3 == 0)
         return self._by_dtype[key]
 
