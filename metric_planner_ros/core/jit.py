@@ -36,8 +36,14 @@ except ImportError as exc:          # pragma: no cover - exercised by the METRIC
     WHY_NOT = str(exc)
 
 if AVAILABLE:
-    FASTMATH = True     # (without "reassoc" the exp runs ~1.7x slower; its error grows to ~3e-17 |x|)
-    _njit = numba.njit(fastmath=FASTMATH, cache=True, nogil=True, error_model="numpy")
+    # Fast-math (reassociation, no NaN/inf semantics) only where it buys vectorisation: the Composer,
+    # the lattice metric and fexp. Their inputs and intermediates are finite by construction (fexp clamps
+    # its argument; the cut-off threshold is a finite number). Everything else (graph, Dijkstra with its
+    # inf distances, refinement with its isfinite checks, exact costs) is compiled with IEEE semantics.
+    # (Without "reassoc" the exp runs ~1.7x slower; with it its error grows by ~3e-17 |x|.)
+    FASTMATH = True
+    _njit_fast = numba.njit(fastmath=FASTMATH, cache=True, nogil=True, error_model="numpy")
+    _njit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
     @intrinsic
     def _bits_to_float(typingctx, bits):
@@ -109,14 +115,14 @@ if AVAILABLE:
             return impl64
         return None
 
-    @_njit
+    @_njit_fast
     def exp_array(x, out):
         """out[:] = fexp(x[:]) (for tests and benchmarks of fexp itself)."""
         for i in range(x.shape[0]):
             out[i] = fexp(x[i])
 
     # ------------------------------------------------------------------------------------ Composer
-    @_njit
+    @_njit_fast
     def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, iso, cutoff_log, out,
                  eps_k, eps_d, one, two):
         """H components into out (3,P) for points (px, py), per block [starts[b], ends[b]).
@@ -284,7 +290,7 @@ def compose_rows(tab, points, dtype=np.float64, ranges=None, cutoff: float = 0.0
     kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso = tab._jit.arrays(dtype)
     px = np.ascontiguousarray(pts[:, 0], dtype=dtype)
     py = np.ascontiguousarray(pts[:, 1], dtype=dtype)
-    cl = math.log(cutoff) if cutoff > 0 else -math.inf
+    cl = math.log(cutoff) if cutoff > 0 else -1e300       # finite: the kernel is compiled with fast-math
     _compose(px, py, starts, ends, kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso, cl, out,
              dtype(1e-12), dtype(1e-18), dtype(1.0), dtype(2.0))
     return out
@@ -510,7 +516,7 @@ if AVAILABLE:
 
 if AVAILABLE:
     # ------------------------------------------------------------------------------------ lattice and graph
-    @_njit
+    @_njit_fast
     def lattice_metric(hc, perm, h_max, h_out, gxx, gxy, gyy):
         """Bound (``lie.bound_sym``) the unbounded H rows hc (3, P), tile order, into h_out[perm] (float64) and
         write G = expsym(H) there: the lattice part of ``planner._prepare``.
