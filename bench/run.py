@@ -217,7 +217,7 @@ def composer_times(planner, scene, reps: int) -> dict:
     ys = np.linspace(scene.bounds[2], scene.bounds[3], 101)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.stack([gx.ravel(), gy.ravel()], -1)
-    perm, ranges = lattice_tiles(101, 32 if tab.K <= 8 else 16)
+    perm, ranges = lattice_tiles(101, 16 if planner.compiled or tab.K > 8 else 32)   # as the planner tiles
     tiled = pts[perm]
     res = {}
     for name, fn in (("exact", lambda: compose_tables(tab, pts, np.float32, threads=1)),

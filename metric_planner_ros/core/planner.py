@@ -383,7 +383,9 @@ class MetricPlanner:
         h_half = None
         if self._fast:
             tables = self._tables(scene, goal)
-            perm, ranges, tile_pts = lat.tiles(half, 32 if tables.K <= 8 else 16)
+            # tiles of 16x16 points for the compiled Composer (finer cut-off, no per-call overhead: ~10%
+            # faster than 32x32 on the paper scenes); numpy pays per call, so 32x32 up to 8 keypoints
+            perm, ranges, tile_pts = lat.tiles(half, 16 if self.compiled or tables.K > 8 else 32)
             if half and self.compiled:          # compiled: bound, expsym and the scatter to row-major in one pass
                 hc = jit.compose_rows(tables, tile_pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF)
                 h_half = np.empty((len(pts), 3))
