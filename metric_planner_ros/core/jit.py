@@ -7,8 +7,7 @@ work is the arithmetic itself. numpy's own exp is vectorised (SIMD); a compiled 
 would be several times slower, so ``fexp`` is an exp written out (Cody-Waite range reduction,
 a Taylor polynomial, 2^n by building the float's exponent bits) that LLVM vectorises like any
 other arithmetic: degree 12 in float64 (a few ulps, plus ~3e-17 |x| from the range reduction under
-fast-math), degree 7 in
-float32 (< 2e-8).
+fast-math), degree 7 in float32, computed in float32 throughout (< 3e-7 relative, ~5 ulps).
 
 Everything here is optional: without numba (``import numba`` fails) or with METRIC_PLANNER_JIT=0
 the planner uses the numpy implementations, which compute the same quantities (the tests compare
@@ -76,8 +75,9 @@ if AVAILABLE:
             c0, c1, c2, c3, c4, c5, c6, c7 = _C32
 
             def impl32(x):
+                # every step in float32 (an int or float64 intermediate would halve the SIMD width)
                 xc = min(max(x, _LO32), _HI32)
-                n = math.floor(xc * _LOG2E32 + _HALF32)
+                n = np.floor(xc * _LOG2E32 + _HALF32)
                 f = (xc - n * _LN2HI32) - n * _LN2LO32
                 p = c7
                 p = p * f + c6
@@ -87,7 +87,7 @@ if AVAILABLE:
                 p = p * f + c2
                 p = p * f + c1
                 p = p * f + c0
-                scale = _bits_to_float(np.int32((n + 127) << 23))
+                scale = _bits_to_float(np.int32((np.int32(n) + 127) << 23))
                 return _ZERO32 if x < _LO32 else p * scale
             return impl32
         if x == types.float64:
