@@ -95,7 +95,7 @@ if AVAILABLE:
 
             def impl64(x):
                 xc = min(max(x, -708.0), 709.0)
-                n = math.floor(xc * _LOG2E + 0.5)
+                n = np.floor(xc * _LOG2E + 0.5)
                 f = (xc - n * _LN2HI) - n * _LN2LO
                 p = c[12]
                 p = p * f + c[11]
@@ -110,7 +110,7 @@ if AVAILABLE:
                 p = p * f + c[2]
                 p = p * f + c[1]
                 p = p * f + c[0]
-                scale = _bits_to_float(np.int64((n + 1023) << 52))
+                scale = _bits_to_float((np.int64(n) + 1023) << 52)
                 return 0.0 if x < -708.0 else p * scale
             return impl64
         return None
