@@ -634,56 +634,65 @@ if AVAILABLE:
 
     @_njit
     def dijkstra(indptr, indices, data, source):
-        """Single-source shortest paths on a CSR graph (non-negative weights), binary heap with lazy
-        deletion: (dist, pred) like scipy.sparse.csgraph.dijkstra(..., return_predecessors=True)
-        (unreached: dist inf, pred -9999)."""
+        """Single-source shortest paths on a CSR graph (non-negative weights): (dist, pred) like
+        scipy.sparse.csgraph.dijkstra(..., return_predecessors=True) (unreached: dist inf, pred -9999).
+
+        Indexed binary heap with decrease-key: every node is in the heap at most once, so there are at
+        most N pops (a lazy-deletion heap pops once per successful relaxation, ~4x more here)."""
         N = indptr.shape[0] - 1
         dist = np.full(N, np.inf)
         pred = np.full(N, -9999, dtype=np.int32)
-        done = np.zeros(N, dtype=np.bool_)
-        cap = indices.shape[0] + 1
-        hk = np.empty(cap)
-        hv = np.empty(cap, dtype=np.int32)
+        pos = np.full(N, -1, dtype=np.int32)          # index in the heap; -1 not queued, -2 settled
+        heap = np.empty(N, dtype=np.int32)
         size = 1
-        hk[0], hv[0] = 0.0, source
+        heap[0] = source
+        pos[source] = 0
         dist[source] = 0.0
         while size > 0:
-            d, u = hk[0], hv[0]
+            u = heap[0]
+            pos[u] = -2
             size -= 1
-            if size > 0:                       # move the last item to the root and sift it down
-                kk, vv = hk[size], hv[size]
-                pos = 0
+            if size > 0:                              # last item to the root, sift down
+                v = heap[size]
+                dv = dist[v]
+                i = 0
                 while True:
-                    ch = 2 * pos + 1
-                    if ch >= size:
+                    c = 2 * i + 1
+                    if c >= size:
                         break
-                    if ch + 1 < size and hk[ch + 1] < hk[ch]:
-                        ch += 1
-                    if hk[ch] < kk:
-                        hk[pos], hv[pos] = hk[ch], hv[ch]
-                        pos = ch
+                    if c + 1 < size and dist[heap[c + 1]] < dist[heap[c]]:
+                        c += 1
+                    if dist[heap[c]] < dv:
+                        heap[i] = heap[c]
+                        pos[heap[i]] = i
+                        i = c
                     else:
                         break
-                hk[pos], hv[pos] = kk, vv
-            if done[u]:
-                continue
-            done[u] = True
+                heap[i] = v
+                pos[v] = i
+            du = dist[u]
             for e in range(indptr[u], indptr[u + 1]):
                 v = indices[e]
-                nd = d + data[e]
+                if pos[v] == -2:
+                    continue
+                nd = du + data[e]
                 if nd < dist[v]:
                     dist[v] = nd
                     pred[v] = u
-                    pos = size                 # push and sift up
-                    size += 1
-                    while pos > 0:
-                        par = (pos - 1) // 2
-                        if hk[par] > nd:
-                            hk[pos], hv[pos] = hk[par], hv[par]
-                            pos = par
+                    i = pos[v]
+                    if i < 0:                         # push
+                        i = size
+                        size += 1
+                    while i > 0:                      # sift up (push or decrease-key)
+                        par = (i - 1) // 2
+                        if dist[heap[par]] > nd:
+                            heap[i] = heap[par]
+                            pos[heap[i]] = i
+                            i = par
                         else:
                             break
-                    hk[pos], hv[pos] = nd, v
+                    heap[i] = v
+                    pos[v] = i
         return dist, pred
 
     @_njit
