@@ -148,6 +148,8 @@ if AVAILABLE:
         ha = np.empty(B, dt)
         hb = np.empty(B, dt)
         hc = np.empty(B, dt)
+        live_g = np.zeros(wg.shape[1], dtype=np.bool_)
+        live_o = np.zeros(wg.shape[1], dtype=np.bool_)
         for b in range(starts.shape[0]):
             a0, a1 = starts[b], ends[b]
             n = a1 - a0
@@ -177,11 +179,16 @@ if AVAILABLE:
                 dkx = max(max(xlo - xk, xk - xhi), 0.0)
                 dky = max(max(ylo - yk, yk - yhi), 0.0)
                 lbk = math.log(dkx * dkx + dky * dky + 1e-12)
-                geom = False
+                # which kernel terms are live on this block; keypoint-centred ones need ln d_k^2, every
+                # live non-iso slot needs the keypoint's normal: each is computed once per block
+                need_lk, need_n = False, False
                 for s in range(S):
-                    if wo[k, s] != 0.0 and math.log(abs(wo[k, s])) - math.exp(hp[k, s] * lbk + co[k, s]) > cutoff_log:
-                        geom = True
-                if geom:
+                    lg_ok = wg[k, s] != 0.0 and math.log(abs(wg[k, s])) - math.exp(hp[k, s] * lbg + cg[k, s]) > cutoff_log
+                    lo_ok = wo[k, s] != 0.0 and math.log(abs(wo[k, s])) - math.exp(hp[k, s] * lbk + co[k, s]) > cutoff_log
+                    live_g[s], live_o[s] = lg_ok, lo_ok
+                    need_lk = need_lk or lo_ok
+                    need_n = need_n or ((lg_ok or lo_ok) and not iso[s])
+                if need_lk or need_n:
                     for j in range(n):
                         dx = px[a0 + j] - xk
                         dy = py[a0 + j] - yk
@@ -193,16 +200,14 @@ if AVAILABLE:
                 r = 0
                 for s in range(S):
                     w_g, w_o, h, c_g, c_o = wg[k, s], wo[k, s], hp[k, s], cg[k, s], co[k, s]
-                    live_g = w_g != 0.0 and math.log(abs(w_g)) - math.exp(h * lbg + c_g) > cutoff_log
-                    live_o = geom and w_o != 0.0 and math.log(abs(w_o)) - math.exp(h * lbk + c_o) > cutoff_log
                     if not iso[s]:
                         r += 1
-                    if not (live_g or live_o):
+                    if not (live_g[s] or live_o[s]):
                         continue
-                    if live_g and live_o:
+                    if live_g[s] and live_o[s]:
                         for j in range(n):
                             mag[j] = w_g * fexp(-fexp(h * lg[j] + c_g)) + w_o * fexp(-fexp(h * lk[j] + c_o))
-                    elif live_g:
+                    elif live_g[s]:
                         for j in range(n):
                             mag[j] = w_g * fexp(-fexp(h * lg[j] + c_g))
                     else:
@@ -216,27 +221,14 @@ if AVAILABLE:
                         i = r - 1
                         bx0, bx1, bx2, bx3 = blend[k, i, 0], blend[k, i, 1], blend[k, i, 2], blend[k, i, 3]
                         by0, by1, by2, by3 = blend[k, 6 + i, 0], blend[k, 6 + i, 1], blend[k, 6 + i, 2], blend[k, 6 + i, 3]
-                        if geom:
-                            for j in range(n):
-                                vx = bx0 * ux[j] + bx1 * uy[j] + bx2 * nx[j] + bx3 * ny[j]
-                                vy = by0 * ux[j] + by1 * uy[j] + by2 * nx[j] + by3 * ny[j]
-                                q = mag[j] / (vx * vx + vy * vy + eps_d)
-                                cc = q * (vx * vx - vy * vy)
-                                ha[j] += cc
-                                hc[j] -= cc
-                                hb[j] += two * q * vx * vy
-                        else:           # normals not needed: the keypoint-centred kernels are all off
-                            for j in range(n):
-                                dx = px[a0 + j] - xk
-                                dy = py[a0 + j] - yk
-                                inv = one / math.sqrt(dx * dx + dy * dy + eps_d)
-                                vx = bx0 * ux[j] + bx1 * uy[j] + (bx2 * dx + bx3 * dy) * inv
-                                vy = by0 * ux[j] + by1 * uy[j] + (by2 * dx + by3 * dy) * inv
-                                q = mag[j] / (vx * vx + vy * vy + eps_d)
-                                cc = q * (vx * vx - vy * vy)
-                                ha[j] += cc
-                                hc[j] -= cc
-                                hb[j] += two * q * vx * vy
+                        for j in range(n):
+                            vx = bx0 * ux[j] + bx1 * uy[j] + bx2 * nx[j] + bx3 * ny[j]
+                            vy = by0 * ux[j] + by1 * uy[j] + by2 * nx[j] + by3 * ny[j]
+                            q = mag[j] / (vx * vx + vy * vy + eps_d)
+                            cc = q * (vx * vx - vy * vy)
+                            ha[j] += cc
+                            hc[j] -= cc
+                            hb[j] += two * q * vx * vy
             for j in range(n):
                 out[0, a0 + j] = ha[j]
                 out[1, a0 + j] = hb[j]
