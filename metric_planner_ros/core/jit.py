@@ -583,13 +583,14 @@ if AVAILABLE:
         return bad
 
     @_njit
-    def edge_graph(gxx, gxy, gyy, m, n, hx, hy, dj, di, mirror, positive, bad):
-        """CSR (indptr, indices, data) of the guarded search graph: Simpson's rule per edge,
-        (f(a) + f(b) + 4 f(mid)) / 6, f = sqrt(delta^T G delta), G on the half lattice (nodes at even
-        indices); edges in (node, offset) order, as ``planner._edge_costs`` + the guard's mask.
-        Each undirected edge is computed once, from its positive end, and read for both directions."""
+    def edge_costs(gxx, gxy, gyy, m, n, hx, hy, dj, di, mirror, positive, bad):
+        """Dense (n*n, D) edge costs of the guarded search graph, +inf where the offset leaves the grid or
+        the guard removed the edge: Simpson's rule per edge, (f(a) + f(b) + 4 f(mid)) / 6,
+        f = sqrt(delta^T G delta), G on the half lattice (nodes at even indices); each undirected edge is
+        computed once, from its positive end, and written for both directions (``planner._edge_costs``
+        + the guard's mask)."""
         D = dj.shape[0]
-        cost = np.empty((n * n, D))
+        cost = np.full((n * n, D), np.inf)
         fn = np.empty(n * n)
         for k in positive:
             dx, dy = dj[k] * hx, di[k] * hy
@@ -598,14 +599,23 @@ if AVAILABLE:
                 for j in range(n):
                     a = 2 * i * m + 2 * j
                     fn[i * n + j] = math.sqrt(gxx[a] * cxx + gxy[a] * cxy + gyy[a] * cyy)
+            back = mirror[k]
             for i in range(max(0, -di[k]), n - max(0, di[k])):
                 for j in range(max(0, -dj[k]), n - max(0, dj[k])):
+                    node, t = i * n + j, (i + di[k]) * n + j + dj[k]
+                    if bad[node, k]:
+                        continue
                     mid = (2 * i + di[k]) * m + 2 * j + dj[k]
                     fm = math.sqrt(gxx[mid] * cxx + gxy[mid] * cxy + gyy[mid] * cyy)
-                    cost[i * n + j, k] = ((fn[i * n + j] + fn[(i + di[k]) * n + j + dj[k]]) + 4.0 * fm) / 6.0
-        ispos = np.zeros(D, dtype=np.bool_)
-        for k in positive:
-            ispos[k] = True
+                    c = ((fn[node] + fn[t]) + 4.0 * fm) / 6.0
+                    cost[node, k] = c
+                    cost[t, back] = c
+        return cost
+
+    @_njit
+    def dense_to_csr(cost, n, dj, di):
+        """CSR (indptr, indices, data) of a dense ``edge_costs`` array: finite entries in (node, offset) order."""
+        D = dj.shape[0]
         indptr = np.zeros(n * n + 1, dtype=np.int32)
         indices = np.empty(n * n * D, dtype=np.int32)
         data = np.empty(n * n * D)
@@ -614,15 +624,94 @@ if AVAILABLE:
             for j in range(n):
                 node = i * n + j
                 for k in range(D):
-                    ti, tj = i + di[k], j + dj[k]
-                    if ti < 0 or ti >= n or tj < 0 or tj >= n or bad[node, k]:
-                        continue
-                    t = ti * n + tj
-                    data[e] = cost[node, k] if ispos[k] else cost[t, mirror[k]]
-                    indices[e] = t
-                    e += 1
+                    c = cost[node, k]
+                    if c < np.inf:
+                        data[e] = c
+                        indices[e] = (i + di[k]) * n + j + dj[k]
+                        e += 1
                 indptr[node + 1] = e
         return indptr, indices[:e].copy(), data[:e].copy()
+
+    @_njit
+    def edge_graph(gxx, gxy, gyy, m, n, hx, hy, dj, di, mirror, positive, bad):
+        """``edge_costs`` as CSR arrays (``dense_to_csr``)."""
+        return dense_to_csr(edge_costs(gxx, gxy, gyy, m, n, hx, hy, dj, di, mirror, positive, bad), n, dj, di)
+
+    @_njit
+    def dijkstra_grid(cost, n, dj, di, source):
+        """``dijkstra`` on the dense grid graph of ``edge_costs`` (neighbour of node u by offset k:
+        u + di[k] n + dj[k], present when cost[u, k] is finite): the same heap, no CSR build."""
+        N, D = cost.shape
+        step = np.empty(D, dtype=np.int64)
+        for k in range(D):
+            step[k] = di[k] * n + dj[k]
+        dist = np.full(N, np.inf)
+        pred = np.full(N, -9999, dtype=np.int32)
+        pos = np.full(N, -1, dtype=np.int32)          # index in the heap; -1 not queued, -2 settled
+        heap = np.empty(N, dtype=np.int32)
+        size = 1
+        heap[0] = source
+        pos[source] = 0
+        dist[source] = 0.0
+        while size > 0:
+            u = heap[0]
+            pos[u] = -2
+            size -= 1
+            if size > 0:
+                size = _sift_down(heap, pos, dist, size)
+            du = dist[u]
+            for k in range(D):
+                c = cost[u, k]
+                if c < np.inf:
+                    v = u + step[k]
+                    if pos[v] != -2:
+                        nd = du + c
+                        if nd < dist[v]:
+                            dist[v] = nd
+                            pred[v] = u
+                            size = _sift_up(heap, pos, dist, v, nd, size)
+        return dist, pred
+
+    @_njit
+    def _sift_down(heap, pos, dist, size):
+        """Move heap[size] (the last item) to the root and sift it down; returns the heap size."""
+        v = heap[size]
+        dv = dist[v]
+        i = 0
+        while True:
+            c = 2 * i + 1
+            if c >= size:
+                break
+            if c + 1 < size and dist[heap[c + 1]] < dist[heap[c]]:
+                c += 1
+            if dist[heap[c]] < dv:
+                heap[i] = heap[c]
+                pos[heap[i]] = i
+                i = c
+            else:
+                break
+        heap[i] = v
+        pos[v] = i
+        return size
+
+    @_njit
+    def _sift_up(heap, pos, dist, v, nd, size):
+        """Push v (pos -1) or decrease its key to nd (dist[v] already nd); returns the heap size."""
+        i = pos[v]
+        if i < 0:
+            i = size
+            size += 1
+        while i > 0:
+            par = (i - 1) // 2
+            if dist[heap[par]] > nd:
+                heap[i] = heap[par]
+                pos[heap[i]] = i
+                i = par
+            else:
+                break
+        heap[i] = v
+        pos[v] = i
+        return size
 
     @_njit
     def dijkstra(indptr, indices, data, source):
@@ -644,47 +733,17 @@ if AVAILABLE:
             u = heap[0]
             pos[u] = -2
             size -= 1
-            if size > 0:                              # last item to the root, sift down
-                v = heap[size]
-                dv = dist[v]
-                i = 0
-                while True:
-                    c = 2 * i + 1
-                    if c >= size:
-                        break
-                    if c + 1 < size and dist[heap[c + 1]] < dist[heap[c]]:
-                        c += 1
-                    if dist[heap[c]] < dv:
-                        heap[i] = heap[c]
-                        pos[heap[i]] = i
-                        i = c
-                    else:
-                        break
-                heap[i] = v
-                pos[v] = i
+            if size > 0:
+                size = _sift_down(heap, pos, dist, size)
             du = dist[u]
             for e in range(indptr[u], indptr[u + 1]):
                 v = indices[e]
-                if pos[v] == -2:
-                    continue
-                nd = du + data[e]
-                if nd < dist[v]:
-                    dist[v] = nd
-                    pred[v] = u
-                    i = pos[v]
-                    if i < 0:                         # push
-                        i = size
-                        size += 1
-                    while i > 0:                      # sift up (push or decrease-key)
-                        par = (i - 1) // 2
-                        if dist[heap[par]] > nd:
-                            heap[i] = heap[par]
-                            pos[heap[i]] = i
-                            i = par
-                        else:
-                            break
-                    heap[i] = v
-                    pos[v] = i
+                if pos[v] != -2:
+                    nd = du + data[e]
+                    if nd < dist[v]:
+                        dist[v] = nd
+                        pred[v] = u
+                        size = _sift_up(heap, pos, dist, v, nd, size)
         return dist, pred
 
     @_njit

@@ -164,13 +164,20 @@ class _Lattice:
 
 
 class _Prepared:
-    """Per-scene cache: H on the half lattice, guarded edge costs and the graph as CSR arrays."""
+    """Per-scene cache: H on the half lattice and the guarded search graph: a dense (nodes, offsets) cost
+    array (+inf: no edge) for the compiled search, or CSR arrays (indptr, indices, data) for scipy's."""
 
-    def __init__(self, h_half, csr: tuple, t_field: float, t_graph: float, tables=None):
-        self.h_half, self.csr, self.t_field, self.t_graph = h_half, csr, t_field, t_graph
+    def __init__(self, h_half, graph, t_field: float, t_graph: float, tables=None):
+        self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
         self.tables = tables          # fastfield.SlotTables of the scene (stock MetricNet), else None
         self.trees: dict[int, tuple] = {}   # goal node -> (dist, pred) of Dijkstra from the goal
         self.goal_node = None         # (entry node of the goal,) once computed
+
+    def csr(self, lat: "_Lattice") -> tuple:
+        """The graph as CSR arrays, edges in (node, offset) order, whichever form it is kept in."""
+        if isinstance(self.graph, tuple):
+            return self.graph
+        return jit.dense_to_csr(self.graph, lat.n, lat.dj, lat.di)
 
 
 class MetricPlanner:
@@ -413,18 +420,18 @@ class MetricPlanner:
                                      float(self.guard_margin))
             else:
                 bad = np.zeros((lat.n * lat.n, len(lat.offsets)), dtype=bool)
-            csr = jit.edge_graph(gxx, gxy, gyy, lat.m, lat.n, lat.hx, lat.hy, lat.dj, lat.di, lat.mirror_arr,
-                                 lat.positive_arr, bad)
+            graph = jit.edge_costs(gxx, gxy, gyy, lat.m, lat.n, lat.hx, lat.hy, lat.dj, lat.di, lat.mirror_arr,
+                                   lat.positive_arr, bad)
         else:
             cost = _edge_costs(lat, gxx, gxy, gyy)
             if self.guard:
                 keep = ~self._guarded(lat, discs).ravel()[lat.valid_flat]
                 c = np.concatenate([[0], np.cumsum(keep)])
-                csr = (c[lat.indptr], lat.dst[keep], cost[keep])
+                graph = (c[lat.indptr], lat.dst[keep], cost[keep])
             else:
-                csr = (lat.indptr, lat.dst, cost)
+                graph = (lat.indptr, lat.dst, cost)
         t2 = time.perf_counter()
-        prep = _Prepared(h_half, csr, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables)
+        prep = _Prepared(h_half, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables)
         self._cache[key] = prep
         while len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
@@ -535,7 +542,11 @@ class MetricPlanner:
             # start on this scene: it is cached with the scene's graph
             tree = prep.trees.get(t_node)
             if tree is None:
-                tree = prep.trees[t_node] = _shortest_tree(prep.csr, t_node, self.compiled)
+                if isinstance(prep.graph, tuple):
+                    tree = _shortest_tree(prep.graph, t_node, self.compiled)
+                else:
+                    tree = jit.dijkstra_grid(prep.graph, lat.n, lat.dj, lat.di, t_node)
+                prep.trees[t_node] = tree
             dist, pred = tree
             if math.isfinite(dist[s_node]):
                 if self.compiled:
@@ -557,6 +568,7 @@ class MetricPlanner:
         cost_grid = self._exact_cost(prep, metric, grid_path)
         path, cost, refined = grid_path, cost_grid, False
         clear_grid = math.inf if self.guard else polyline_clearance(grid_path, discs)   # used without the guard
+        verified = None if self.guard else clear_grid   # exact clearance of `path`, when already computed
         if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
             cand = self._refine(lat, prep, grid_path, discs if self.guard else np.zeros((0, 3)))
             if cand is not None:
@@ -567,11 +579,12 @@ class MetricPlanner:
                 if ok_geom and inside:
                     c_cost = self._exact_cost(prep, metric, cand)
                     if c_cost < cost_grid:
-                        path, cost, refined = cand, c_cost, True
+                        path, cost, refined, verified = cand, c_cost, True, clear_c
         timings["refine"] = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
-        clearance = polyline_clearance(path, discs)
+        # exact clearance of the returned polyline (the refined one's was computed above, on this very array)
+        clearance = polyline_clearance(path, discs) if verified is None else verified
         free = clearance > 0
         timings["verify"] = (time.perf_counter() - t0) * 1e3
         timings["total"] = (time.perf_counter() - t_start) * 1e3

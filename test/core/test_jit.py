@@ -179,17 +179,23 @@ def test_compiled_graph_guard_and_dijkstra_match_the_numpy_ones(twin_planners):
         goal = np.asarray(scene.goal, float)
         lat = jp._lattice(scene.bounds)
         a, b = jp._prepare(scene, goal, lat), npl._prepare(scene, goal, npl._lattice(scene.bounds))
-        assert np.array_equal(a.csr[0], b.csr[0]) and np.array_equal(a.csr[1], b.csr[1])
-        assert np.max(np.abs(a.csr[2] - b.csr[2]) / b.csr[2]) < 1e-5        # float32 fields, two composers
+        ca, cb = a.csr(lat), b.csr(lat)
+        assert isinstance(b.graph, tuple) and not isinstance(a.graph, tuple)    # numpy: CSR, compiled: dense
+        assert np.array_equal(ca[0], cb[0]) and np.array_equal(ca[1], cb[1])
+        assert np.max(np.abs(ca[2] - cb[2]) / cb[2]) < 1e-5        # float32 fields, two composers
         src = lat.node_of(scene.start)
-        d1, p1 = _shortest_tree(b.csr, src, True)
-        d0, p0 = _shortest_tree(b.csr, src, False)
+        d1, p1 = _shortest_tree(cb, src, True)
+        d0, p0 = _shortest_tree(cb, src, False)
+        d2, p2 = jit.dijkstra_grid(a.graph, lat.n, lat.dj, lat.di, src)             # the planner's search
+        d0a, _ = _shortest_tree(ca, src, False)
+        assert np.array_equal(np.isfinite(d2), np.isfinite(d0a))
+        assert np.max(np.abs(d2[np.isfinite(d2)] - d0a[np.isfinite(d0a)])) < 1e-12 * np.max(d0a[np.isfinite(d0a)])
         fin = np.isfinite(d0)
         assert np.array_equal(fin, np.isfinite(d1)) and fin.sum() > lat.n
         assert np.max(np.abs(d1[fin] - d0[fin])) < 1e-12 * np.max(d0[fin])
         assert np.all(p1[~fin] == -9999) and p1[src] == -9999
         # the compiled tree's predecessors are shortest: dist(v) = dist(pred v) + w(pred v, v)
-        indptr, indices, data = b.csr
+        indptr, indices, data = cb
         for v in np.flatnonzero(fin)[::97]:
             if v == src:
                 continue
