@@ -560,7 +560,7 @@ def planner_version() -> str:
     import hashlib
     h = hashlib.sha256()
     core = Path(__file__).resolve().parent
-    for name in ("planner.py", "fastfield.py", "fastrefine.py", "geometry.py", "exact.py", "cost.py", "lie.py",
+    for name in ("planner.py", "fastfield.py", "fastrefine.py", "jit.py", "geometry.py", "exact.py", "cost.py", "lie.py",
                  "model.py", "evaluate.py"):
         p = core / name
         if p.is_file():
