@@ -854,3 +854,148 @@ if AVAILABLE:
                 if ok:
                     best, best_d = i * n + j, dist
         return best
+
+
+if AVAILABLE:
+    # ------------------------------------------------------------------------------------ Encoder + Router
+    @_njit
+    def _dense(x, w, b, silu):
+        """x @ w.T + b, then SiLU when ``silu``."""
+        y = x @ w.T
+        for i in range(y.shape[0]):
+            for j in range(y.shape[1]):
+                v = y[i, j] + b[j]
+                y[i, j] = v / (1.0 + math.exp(-v)) if silu else v
+        return y
+
+    @_njit
+    def _softplus(x):
+        return x if x > 20.0 else math.log1p(math.exp(x))
+
+    @_njit
+    def _sigmoid(x):
+        return 1.0 / (1.0 + math.exp(-x))
+
+    @_njit
+    def scene_tables(obs, goal, r1w, r1b, r2w, r2b, m1w, m1b, m2w, m2b, m3w, m3b, b1w, b1b, b2w, b2b, hw, hb,
+                     dir_mask, eps, frame_heads):
+        """Encoder + Router + the Composer's per-(keypoint, slot) tables of ``fastfield.SlotTables``, in one
+        compiled call, for the stock MetricNet layout (frame head 7-h-4, MLP 7-h-h-e, body e-h-h, the 11
+        heads stacked in ``hw`` in Router.HEADS order, dense gating). Returns (wg, wo, hp, cg, co, blend)
+        of SlotTables (obstacles first, the goal keypoint last)."""
+        n = obs.shape[0]
+        K, S = n + 1, dir_mask.shape[0]
+        f = np.zeros((K, 7))
+        for i in range(n):
+            f[i, 0], f[i, 1], f[i, 2] = obs[i, 0], obs[i, 1], obs[i, 2]
+            f[i, 3], f[i, 4], f[i, 5] = goal[0] - obs[i, 0], goal[1] - obs[i, 1], 1.0
+        f[n, 0], f[n, 1], f[n, 6] = goal[0], goal[1], 1.0
+        raw = _dense(_dense(f, r1w, r1b, True), r2w, r2b, False)
+        tf = np.empty((K, 7))
+        for i in range(K):
+            tx, ty = 0.5 * math.tanh(raw[i, 0]), 0.5 * math.tanh(raw[i, 1])
+            sc = math.exp(math.log(2.0) * math.tanh(raw[i, 2]))
+            th = math.pi * math.tanh(raw[i, 3])
+            c, si = math.cos(th), math.sin(th)
+            tf[i, 0] = sc * (c * f[i, 0] - si * f[i, 1]) + tx
+            tf[i, 1] = sc * (si * f[i, 0] + c * f[i, 1]) + ty
+            tf[i, 2] = sc * f[i, 2]
+            tf[i, 3] = sc * (c * f[i, 3] - si * f[i, 4])
+            tf[i, 4] = sc * (si * f[i, 3] + c * f[i, 4])
+            tf[i, 5], tf[i, 6] = f[i, 5], f[i, 6]
+        e = _dense(_dense(_dense(tf, m1w, m1b, True), m2w, m2b, True), m3w, m3b, False)
+        h = _dense(_dense(e, b1w, b1b, True), b2w, b2b, True)
+        out = _dense(h, hw, hb, False)                    # (K, 126): the heads side by side
+        wg, wo = np.empty((K, S)), np.empty((K, S))
+        hp, cg, co = np.empty((K, S)), np.empty((K, S)), np.empty((K, S))
+        blend = np.empty((K, 12, 4))
+        wdir = np.empty(3)
+        for k in range(K):
+            r = 0
+            for s in range(S):
+                amp = _softplus(out[k, s]) + eps
+                decay = _softplus(out[k, S + s]) + eps
+                rng = _softplus(out[k, 2 * S + s]) + eps
+                gate = _sigmoid(out[k, 3 * S + s])
+                sign = math.tanh(out[k, 4 * S + s])
+                mx = -np.inf
+                for d in range(3):
+                    if dir_mask[s, d]:
+                        mx = max(mx, out[k, 5 * S + 3 * s + d])
+                tot = 0.0
+                for d in range(3):
+                    wdir[d] = math.exp(out[k, 5 * S + 3 * s + d] - mx) if dir_mask[s, d] else 0.0
+                    tot += wdir[d]
+                for d in range(3):
+                    wdir[d] /= tot
+                a0, a1 = out[k, 8 * S + 2 * s], out[k, 8 * S + 2 * s + 1]
+                mk = max(a0, a1)
+                e0, e1 = math.exp(a0 - mk), math.exp(a1 - mk)
+                wk0, wk1 = e0 / (e0 + e1), e1 / (e0 + e1)
+                p = _sigmoid(out[k, 10 * S + s]) * 4.5 + 0.5
+                sigma = _sigmoid(out[k, 11 * S + s]) * 9.9 + 0.1
+                dtheta = math.tanh(out[k, 12 * S + s]) * (math.pi / 6) if frame_heads else 0.0
+                ds = math.exp(math.tanh(out[k, 13 * S + s]) * math.log(2.0)) if frame_heads else 1.0
+                coef = gate * amp * sign
+                wg[k, s], wo[k, s] = coef * wk0, coef * wk1
+                hp[k, s] = 0.5 * p
+                lrate = math.log(sigma * decay)
+                r_goal = rng * ds
+                r_obs = r_goal if k == n else obs[k, 2] * ds
+                cg[k, s] = lrate - hp[k, s] * math.log(r_goal * r_goal)
+                co[k, s] = lrate - hp[k, s] * math.log(r_obs * r_obs)
+                if s % 3 != 0:
+                    th = dtheta + (math.pi / 4 if s % 3 == 2 else 0.0)
+                    c, si = math.cos(th), math.sin(th)
+                    w0, w1, w2 = wdir[0], wdir[1], wdir[2]
+                    blend[k, r, 0], blend[k, r, 1] = w0 * c, -w0 * si
+                    blend[k, r, 2], blend[k, r, 3] = w1 * c - w2 * si, -w1 * si - w2 * c
+                    blend[k, 6 + r, 0], blend[k, 6 + r, 1] = w0 * si, w0 * c
+                    blend[k, 6 + r, 2], blend[k, 6 + r, 3] = w1 * si + w2 * c, w1 * c - w2 * si
+                    r += 1
+        return wg, wo, hp, cg, co, blend
+
+
+class CompiledTables:
+    """A scene's Composer tables from ``scene_tables`` (what ``fastfield.SlotTables`` + ``JitTables``
+    hold), for the compiled Composer: ``arrays(dtype)`` as ``JitTables.arrays``."""
+
+    def __init__(self, wg, wo, hp, cg, co, blend, keypoints, goal):
+        self.wg, self.wo, self.hp, self.cg, self.co, self.blend = wg, wo, hp, cg, co, blend
+        self.keypoints, self.goal = keypoints, goal
+        self.K = len(keypoints)
+        self.goal_last = True
+        self.tab, self._jit = self, self
+        self._by_dtype: dict = {}
+
+    arrays = JitTables.arrays
+
+
+class CompiledParams:
+    """``fastfield.NumpyParams`` followed by ``SlotTables`` as one compiled call (``scene_tables``), for a
+    stock MetricNet with dense gating; ``usable`` says whether the model has that layout."""
+
+    def __init__(self, npp):
+        self.usable = False
+        try:
+            (r1w, r1b), s1, (r2w, r2b) = npp.ref
+            (m1w, m1b), s2, (m2w, m2b), s3, (m3w, m3b) = npp.mlp
+            (b1w, b1b), s4, (b2w, b2b), s5 = npp.body
+        except (TypeError, ValueError):
+            return
+        if (s1, s2, s3, s4, s5) != ("silu",) * 5 or npp.cfg.gating != "dense" or npp.cfg.n_slots != 9:
+            return
+        vec = lambda b, w: np.ascontiguousarray(np.broadcast_to(b, w.shape[:1]), dtype=np.float64)
+        mat = lambda w: np.ascontiguousarray(w, dtype=np.float64)
+        self.args = (mat(r1w), vec(r1b, r1w), mat(r2w), vec(r2b, r2w), mat(m1w), vec(m1b, m1w), mat(m2w),
+                     vec(m2b, m2w), mat(m3w), vec(m3b, m3w), mat(b1w), vec(b1b, b1w), mat(b2w), vec(b2b, b2w),
+                     mat(npp.head_w), np.ascontiguousarray(npp.head_b, dtype=np.float64),
+                     np.ascontiguousarray(npp.dir_mask, dtype=np.bool_), float(npp.cfg.eps),
+                     bool(npp.cfg.frame_heads))
+        self.usable = True
+
+    def __call__(self, obstacles, goal) -> CompiledTables:
+        obs = np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 3)
+        g = np.ascontiguousarray(goal, dtype=np.float64).reshape(2)
+        wg, wo, hp, cg, co, blend = scene_tables(obs, g, *self.args)
+        return CompiledTables(wg, wo, hp, cg, co, blend, np.concatenate([obs[:, :2], g[None]], 0), g)

@@ -207,6 +207,10 @@ class MetricPlanner:
                 self._np_params = npp if npp.check(self.model) else None
             except (TypeError, AttributeError, KeyError, ValueError):
                 self._np_params = None
+        self._compiled_params = None                  # Encoder+Router+tables in one compiled call (core.jit)
+        if self._np_params is not None and jit.AVAILABLE:
+            cp = jit.CompiledParams(self._np_params)
+            self._compiled_params = cp if cp.usable else None
         self._lattices: dict[tuple, _Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
         self.configure(**options)
@@ -313,6 +317,8 @@ class MetricPlanner:
         """Per-(keypoint, slot) constants of the stock composer for this scene (float64 model)."""
         obstacles = np.asarray(scene.obstacles, float).reshape(-1, 3)
         goal = np.asarray(scene.goal if goal is None else goal, float).reshape(2)
+        if self.compiled and self._compiled_params is not None:
+            return self._compiled_params(obstacles, goal)
         if self._np_params is not None:
             params, mask = self._np_params(obstacles, goal)
         else:

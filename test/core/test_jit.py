@@ -264,3 +264,28 @@ def test_backend_option_is_validated():
     assert pl.backend == "auto"
     pl.configure(backend="numpy")
     assert not pl.compiled
+
+
+@pytest.mark.parametrize("cfg", [{}, {"frame_heads": False}, {"gating": "topk", "top_k": 6}])
+def test_compiled_encoder_router_tables_match_numpy_slot_tables(cfg):
+    import torch
+    from metric_planner_ros.core.model import MetricNet, ModelConfig
+    torch.manual_seed(3)
+    model = MetricNet(ModelConfig(**cfg))
+    jp = MetricPlanner(model, backend="jit")
+    npl = MetricPlanner(model, backend="numpy")
+    if cfg.get("gating") == "topk":       # not the layout scene_tables mirrors: the planner keeps numpy tables
+        assert jp._compiled_params is None
+    else:
+        assert jp._compiled_params is not None
+    rng = np.random.default_rng(4)
+    for k in (0, 1, 4):
+        obs = np.column_stack([rng.uniform(-1, 1, (k, 2)), rng.uniform(0.1, 0.4, k)])
+        scene = Scene(name="t", bounds=(-1.5, 1.5, -1.5, 1.5), start=np.array([-1.2, -1.2]),
+                      goal=rng.uniform(-1, 1, 2), obstacles=obs.reshape(-1, 3))
+        a = jp._tables(scene, scene.goal)
+        b = npl._tables(scene, scene.goal)
+        for x, y in zip(a._jit.arrays(np.float64) if hasattr(a, "_jit") else jit.JitTables(a).arrays(np.float64),
+                        jit.JitTables(b).arrays(np.float64)):
+            x, y = np.asarray(x, float), np.asarray(y, float)
+            assert x.shape == y.shape and np.allclose(x, y, rtol=1e-12, atol=1e-12)
