@@ -575,10 +575,13 @@ class MetricPlanner:
         path, cost, refined = grid_path, cost_grid, False
         clear_grid = math.inf if self.guard else polyline_clearance(grid_path, discs)   # used without the guard
         verified = None if self.guard else clear_grid   # exact clearance of `path`, when already computed
+        t_clear = 0.0                                     # time of exact clearance checks (reported as verify)
         if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
             cand = self._refine(lat, prep, grid_path, discs if self.guard else np.zeros((0, 3)))
             if cand is not None:
+                t_c = time.perf_counter()
                 clear_c = polyline_clearance(cand, discs)
+                t_clear = time.perf_counter() - t_c
                 ok_geom = clear_c > self.guard_margin if (self.guard or clear_grid > 0) else True
                 inside = np.all((cand[:, 0] >= bounds[0]) & (cand[:, 0] <= bounds[1]) &
                                 (cand[:, 1] >= bounds[2]) & (cand[:, 1] <= bounds[3]))
@@ -586,13 +589,13 @@ class MetricPlanner:
                     c_cost = self._exact_cost(prep, metric, cand)
                     if c_cost < cost_grid:
                         path, cost, refined, verified = cand, c_cost, True, clear_c
-        timings["refine"] = (time.perf_counter() - t0) * 1e3
+        timings["refine"] = (time.perf_counter() - t0 - t_clear) * 1e3
 
         t0 = time.perf_counter()
         # exact clearance of the returned polyline (the refined one's was computed above, on this very array)
         clearance = polyline_clearance(path, discs) if verified is None else verified
         free = clearance > 0
-        timings["verify"] = (time.perf_counter() - t0) * 1e3
+        timings["verify"] = (time.perf_counter() - t0 + t_clear) * 1e3
         timings["total"] = (time.perf_counter() - t_start) * 1e3
         reason, message = ("", "ok") if free else (
             "PATH_IN_COLLISION", f"the metric geodesic penetrates an obstacle (clearance {clearance:.4f}); "
