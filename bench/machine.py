@@ -32,6 +32,6 @@ def info() -> dict:
         "cpu": _cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
         "platform": platform.platform(), "torch_threads": torch.get_num_threads(),
         "load_average_at_start": [round(x, 2) for x in load],
-        "versions": {d: _version(d) for d in ("torch", "numpy", "scipy", "matplotlib", "pyastar2d", "ompl",
-                                              "pyinstrument", "rclpy")},
+        "versions": {d: _version(d) for d in ("torch", "numpy", "numba", "llvmlite", "scipy", "matplotlib",
+                                              "pyastar2d", "ompl", "pyinstrument", "rclpy")},
     }

@@ -297,6 +297,7 @@ def run(cfg: Config, log=print) -> dict:
     results["planner"] = {k: getattr(ours.planner, k) for k in ours.planner.OPTIONS}
     results["planner"]["weights"] = ours.planner.meta.get("source", "?")
     results["planner"]["untrained"] = bool(ours.planner.meta.get("untrained", False))
+    results["planner"]["compiled"] = bool(getattr(ours.planner, "compiled", False))
     def section(name, fn):
         log(f"{name} ...")
         try:
