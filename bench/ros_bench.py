@@ -148,14 +148,28 @@ def run(cfg, log=print) -> dict:
     return out
 
 
-def _startup_rss(cfg, rclpy, scene, env_extra: dict) -> float:
-    """RSS (MiB) of a node process started with ``env_extra`` in its environment, after start-up and one
-    answered request (run when no other node serves make_plan on this domain)."""
-    env = dict(os.environ, **env_extra)
+def _node_process(cfg, env_extra: dict | None = None):
+    """The node as its own process (this repository first on PYTHONPATH): (Popen, its command line)."""
+    env = dict(os.environ, **(env_extra or {}))
     env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     cmd = [sys.executable, "-m", "metric_planner_ros.ros.node", "--ros-args", "-p", f"grid_size:={cfg.grid}",
            "--log-level", "warn"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=str(REPO))
+    return proc, cmd
+
+
+def _stop(proc) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+def _startup_rss(cfg, rclpy, scene, env_extra: dict) -> float:
+    """RSS (MiB) of a node process started with ``env_extra`` in its environment, after start-up and one
+    answered request (run when no other node serves make_plan on this domain)."""
+    proc, _ = _node_process(cfg, env_extra)
     client = None
     try:
         client = _Client(rclpy, "bench_startup_rss_client")
@@ -168,19 +182,11 @@ def _startup_rss(cfg, rclpy, scene, env_extra: dict) -> float:
     finally:
         if client is not None:
             client.close()
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop(proc)
 
 
 def _memory(cfg, rclpy, scene, log) -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    cmd = [sys.executable, "-m", "metric_planner_ros.ros.node", "--ros-args", "-p", f"grid_size:={cfg.grid}",
-           "--log-level", "warn"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=str(REPO))
+    proc, cmd = _node_process(cfg)
     client = None
     try:
         client = _Client(rclpy, "bench_memory_client")
@@ -212,8 +218,4 @@ def _memory(cfg, rclpy, scene, log) -> dict:
     finally:
         if client is not None:
             client.close()
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop(proc)

@@ -258,7 +258,7 @@ def section_profile(cfg, log) -> dict:
     names = {"_prepare", "_refine", "dijkstra", "_exact_cost", "path_cost", "compose_tables", "compose_lie",
              "lie_field", "slot_params", "_tables", "_edge_costs", "_guarded", "expsym_np", "expsym", "lbfgs",
              "value_grad", "_entry_node", "polyline_clearance", "csr_matrix", "minimize", "step",
-             "compose_rows", "lattice_metric", "guard_mask", "edge_graph", "refine_lbfgs", "_shortest_tree",
+             "compose_rows", "lattice_metric", "guard_mask", "edge_costs", "refine_lbfgs", "dijkstra_grid",
              "path_samples", "metric_length", "entry_node"}
 
     def key(frame):

@@ -633,14 +633,12 @@ if AVAILABLE:
         return indptr, indices[:e].copy(), data[:e].copy()
 
     @_njit
-    def edge_graph(gxx, gxy, gyy, m, n, hx, hy, dj, di, mirror, positive, bad):
-        """``edge_costs`` as CSR arrays (``dense_to_csr``)."""
-        return dense_to_csr(edge_costs(gxx, gxy, gyy, m, n, hx, hy, dj, di, mirror, positive, bad), n, dj, di)
-
-    @_njit
     def dijkstra_grid(cost, n, dj, di, source):
-        """``dijkstra`` on the dense grid graph of ``edge_costs`` (neighbour of node u by offset k:
-        u + di[k] n + dj[k], present when cost[u, k] is finite): the same heap, no CSR build."""
+        """Single-source shortest paths on the dense grid graph of ``edge_costs`` (neighbour of node u by
+        offset k: u + di[k] n + dj[k], present when cost[u, k] is finite): (dist, pred) like
+        scipy.sparse.csgraph.dijkstra(..., return_predecessors=True) on its CSR form (unreached: dist inf,
+        pred -9999). Indexed binary heap with decrease-key: every node is in the heap at most once, so
+        there are at most N pops (a lazy-deletion heap pops once per successful relaxation, ~4x more)."""
         N, D = cost.shape
         step = np.empty(D, dtype=np.int64)
         for k in range(D):
@@ -712,39 +710,6 @@ if AVAILABLE:
         heap[i] = v
         pos[v] = i
         return size
-
-    @_njit
-    def dijkstra(indptr, indices, data, source):
-        """Single-source shortest paths on a CSR graph (non-negative weights): (dist, pred) like
-        scipy.sparse.csgraph.dijkstra(..., return_predecessors=True) (unreached: dist inf, pred -9999).
-
-        Indexed binary heap with decrease-key: every node is in the heap at most once, so there are at
-        most N pops (a lazy-deletion heap pops once per successful relaxation, ~4x more here)."""
-        N = indptr.shape[0] - 1
-        dist = np.full(N, np.inf)
-        pred = np.full(N, -9999, dtype=np.int32)
-        pos = np.full(N, -1, dtype=np.int32)          # index in the heap; -1 not queued, -2 settled
-        heap = np.empty(N, dtype=np.int32)
-        size = 1
-        heap[0] = source
-        pos[source] = 0
-        dist[source] = 0.0
-        while size > 0:
-            u = heap[0]
-            pos[u] = -2
-            size -= 1
-            if size > 0:
-                size = _sift_down(heap, pos, dist, size)
-            du = dist[u]
-            for e in range(indptr[u], indptr[u + 1]):
-                v = indices[e]
-                if pos[v] != -2:
-                    nd = du + data[e]
-                    if nd < dist[v]:
-                        dist[v] = nd
-                        pred[v] = u
-                        size = _sift_up(heap, pos, dist, v, nd, size)
-        return dist, pred
 
     @_njit
     def chain(pred, s, t):

@@ -549,7 +549,7 @@ class MetricPlanner:
             tree = prep.trees.get(t_node)
             if tree is None:
                 if isinstance(prep.graph, tuple):
-                    tree = _shortest_tree(prep.graph, t_node, self.compiled)
+                    tree = _shortest_tree(prep.graph, t_node)
                 else:
                     tree = jit.dijkstra_grid(prep.graph, lat.n, lat.dj, lat.di, t_node)
                 prep.trees[t_node] = tree
@@ -638,11 +638,9 @@ class MetricPlanner:
         return refine_path(obj, init, self.refine_iters, backend=self._kernels)
 
 
-def _shortest_tree(csr: tuple, source: int, compiled: bool):
-    """(dist, pred) of Dijkstra from ``source`` on the CSR arrays: compiled, or scipy's csgraph."""
+def _shortest_tree(csr: tuple, source: int):
+    """(dist, pred) of scipy's csgraph Dijkstra from ``source`` on CSR arrays (the numpy backend's search)."""
     indptr, indices, data = csr
-    if compiled:
-        return jit.dijkstra(indptr, indices, data, source)
     graph = csr_matrix((data, indices, indptr), shape=(len(indptr) - 1,) * 2)
     return dijkstra(graph, directed=True, indices=source, return_predecessors=True)
 

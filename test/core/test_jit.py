@@ -184,18 +184,14 @@ def test_compiled_graph_guard_and_dijkstra_match_the_numpy_ones(twin_planners):
         assert np.array_equal(ca[0], cb[0]) and np.array_equal(ca[1], cb[1])
         assert np.max(np.abs(ca[2] - cb[2]) / cb[2]) < 1e-5        # float32 fields, two composers
         src = lat.node_of(scene.start)
-        d1, p1 = _shortest_tree(cb, src, True)
-        d0, p0 = _shortest_tree(cb, src, False)
-        d2, p2 = jit.dijkstra_grid(a.graph, lat.n, lat.dj, lat.di, src)             # the planner's search
-        d0a, _ = _shortest_tree(ca, src, False)
-        assert np.array_equal(np.isfinite(d2), np.isfinite(d0a))
-        assert np.max(np.abs(d2[np.isfinite(d2)] - d0a[np.isfinite(d0a)])) < 1e-12 * np.max(d0a[np.isfinite(d0a)])
+        d1, p1 = jit.dijkstra_grid(a.graph, lat.n, lat.dj, lat.di, src)             # the planner's search
+        d0, p0 = _shortest_tree(ca, src)                                             # scipy on the same graph
         fin = np.isfinite(d0)
         assert np.array_equal(fin, np.isfinite(d1)) and fin.sum() > lat.n
         assert np.max(np.abs(d1[fin] - d0[fin])) < 1e-12 * np.max(d0[fin])
         assert np.all(p1[~fin] == -9999) and p1[src] == -9999
         # the compiled tree's predecessors are shortest: dist(v) = dist(pred v) + w(pred v, v)
-        indptr, indices, data = cb
+        indptr, indices, data = ca
         for v in np.flatnonzero(fin)[::97]:
             if v == src:
                 continue
@@ -226,8 +222,9 @@ def test_compiled_edge_costs_are_the_numpy_simpson_costs():
     g = expsym_np(h)
     ref = _edge_costs(lat, *g)
     no_guard = np.zeros((lat.n * lat.n, len(lat.offsets)), dtype=bool)
-    indptr, indices, data = jit.edge_graph(*g, lat.m, lat.n, lat.hx, lat.hy, lat.dj, lat.di, lat.mirror_arr,
-                                           lat.positive_arr, no_guard)
+    dense = jit.edge_costs(*g, lat.m, lat.n, lat.hx, lat.hy, lat.dj, lat.di, lat.mirror_arr, lat.positive_arr,
+                           no_guard)
+    indptr, indices, data = jit.dense_to_csr(dense, lat.n, lat.dj, lat.di)
     assert np.array_equal(indptr, lat.indptr) and np.array_equal(indices, lat.dst)
     assert np.max(np.abs(data - ref) / ref) < 1e-14
 
