@@ -64,7 +64,7 @@ if AVAILABLE:
 
     _F32 = np.float32
     _LOG2E32, _LN2HI32, _LN2LO32 = _F32(1.4426950408889634), _F32(0.693145751953125), _F32(1.428606765330187e-06)
-    _LO32, _HI32, _HALF32, _ONE32, _ZERO32 = _F32(-87.0), _F32(88.0), _F32(0.5), _F32(1.0), _F32(0.0)
+    _LO32, _HI32, _HALF32, _ZERO32 = _F32(-87.0), _F32(88.0), _F32(0.5), _F32(0.0)
     _C32 = tuple(_F32(1.0 / math.factorial(i)) for i in range(8))
     _LOG2E, _LN2HI, _LN2LO = 1.4426950408889634, 0.6931471803691238, 1.9082149292705877e-10
     _C64 = tuple(1.0 / math.factorial(i) for i in range(13))

@@ -335,25 +335,25 @@ class MetricPlanner:
         if prep.tables is None:
             with torch.no_grad():
                 return float(path_cost(metric(), torch.as_tensor(path), step=self.cost_step))
-        many = prep.tables.K > 8
         if self.compiled:
             q, d = jit.path_samples(np.ascontiguousarray(path, dtype=np.float64), float(self.cost_step))
-            step = 64 if many else len(q)
-            ranges = [(i, min(i + step, len(q))) for i in range(0, len(q), step)]
-            h = jit.compose_rows(prep.tables, q, np.float64, ranges=ranges, cutoff=EXACT_CUTOFF if many else 0.0)
-            return float(jit.metric_length(h, d, float(self.model.cfg.h_max)))
-        seg = path[1:] - path[:-1]
-        lens = np.hypot(seg[:, 0], seg[:, 1])
-        k = np.maximum(np.ceil(lens / self.cost_step), 1).astype(np.intp)     # sub-steps per segment
-        idx = np.repeat(np.arange(len(seg)), k)
-        starts = np.cumsum(k) - k
-        frac = ((np.arange(int(k.sum())) - np.repeat(starts, k)) + 0.5) / k[idx]
-        q = path[:-1][idx] + frac[:, None] * seg[idx]
-        d = seg[idx] / k[idx][:, None]
+        else:
+            seg = path[1:] - path[:-1]
+            lens = np.hypot(seg[:, 0], seg[:, 1])
+            k = np.maximum(np.ceil(lens / self.cost_step), 1).astype(np.intp)     # sub-steps per segment
+            idx = np.repeat(np.arange(len(seg)), k)
+            starts = np.cumsum(k) - k
+            frac = ((np.arange(int(k.sum())) - np.repeat(starts, k)) + 0.5) / k[idx]
+            q = path[:-1][idx] + frac[:, None] * seg[idx]
+            d = seg[idx] / k[idx][:, None]
         # consecutive samples along the path form compact blocks; terms below 1e-15 on a whole block are
         # skipped (H changes by < 2e-14 per keypoint: exact in float64 for every practical purpose)
+        many = prep.tables.K > 8
         step = 64 if many else len(q)
         ranges = [(i, min(i + step, len(q))) for i in range(0, len(q), step)]
+        if self.compiled:
+            h = jit.compose_rows(prep.tables, q, np.float64, ranges=ranges, cutoff=EXACT_CUTOFF if many else 0.0)
+            return float(jit.metric_length(h, d, float(self.model.cfg.h_max)))
         h = bound_sym_np(compose_tables(prep.tables, q, np.float64, ranges=ranges, backend=self._kernels,
                                         cutoff=EXACT_CUTOFF if many else 0.0, threads=1), self.model.cfg.h_max)
         gxx, gxy, gyy = expsym_np(h)
