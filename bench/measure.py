@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from metric_planner_ros.core.exact import shortest_path
-from metric_planner_ros.core.geometry import polyline_clearance, polyline_length
+from metric_planner_ros.core.world.exact import shortest_path
+from metric_planner_ros.core.world.geometry import polyline_clearance, polyline_length
 
 STAGES = ("field", "graph", "search", "refine", "verify")
 

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from metric_planner_ros.core.geometry import segments_clearance
+from metric_planner_ros.core.world.geometry import segments_clearance
 
 OFFSETS_8 = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
 

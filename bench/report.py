@@ -349,9 +349,7 @@ def write(res: dict, out: Path, before: dict | None = None, json_path: Path | No
                 L += [f"- memory: node as its own process (`{mem['command']}`): RSS {f(mem['rss_startup_mib'], 1)} MiB "
                       f"after start-up, {f(mem['rss_end_mib'], 1)} MiB after {mem['requests']} `~/make_plan` requests "
                       f"(growth {f(mem['growth_mib'], 2)} MiB in all, {f(mem['growth_after_first_tenth_mib'], 2)} MiB "
-                      f"after the first tenth); round trip there median {f(mem['round_trip_median_ms'])} ms. "
-                      f"The same node started with METRIC_PLANNER_JIT=0 (numpy kernels, numba and LLVM not "
-                      f"imported): {f(mem.get('rss_startup_mib_without_numba'), 1)} MiB after start-up.",
+                      f"after the first tenth); round trip there median {f(mem['round_trip_median_ms'])} ms.",
                       "- RSS samples (requests: MiB): " + ", ".join(f"{i}: {v / 1024:.1f}" for i, v in mem["samples"])]
             elif mem:
                 L += [f"- memory: not measured ({mem.get('error')})"]

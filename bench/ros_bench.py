@@ -139,10 +139,6 @@ def run(cfg, log=print) -> dict:
         node.destroy_node()
         if cfg.mem_requests > 0:
             out["memory"] = _memory(cfg, rclpy, scene, log)
-            time.sleep(2.0)             # the first node's endpoints leave discovery
-            out["memory"]["rss_startup_mib_without_numba"] = _startup_rss(cfg, rclpy, scene,
-                                                                          {"METRIC_PLANNER_JIT": "0"})
-            log(f"    node RSS with METRIC_PLANNER_JIT=0: {out['memory']['rss_startup_mib_without_numba']:.1f} MiB")
     finally:
         rclpy.try_shutdown()
     return out
@@ -164,25 +160,6 @@ def _stop(proc) -> None:
         proc.wait(timeout=10)
     except subprocess.TimeoutExpired:
         proc.kill()
-
-
-def _startup_rss(cfg, rclpy, scene, env_extra: dict) -> float:
-    """RSS (MiB) of a node process started with ``env_extra`` in its environment, after start-up and one
-    answered request (run when no other node serves make_plan on this domain)."""
-    proc, _ = _node_process(cfg, env_extra)
-    client = None
-    try:
-        client = _Client(rclpy, "bench_startup_rss_client")
-        client.wait_ready(timeout=120.0)
-        client.call(client.request(scene.start, scene.goal))
-        time.sleep(1.0)
-        return _rss_kib(proc.pid) / 1024
-    except Exception:  # noqa: BLE001 - a figure for the report, not a test
-        return float("nan")
-    finally:
-        if client is not None:
-            client.close()
-        _stop(proc)
 
 
 def _memory(cfg, rclpy, scene, log) -> dict:

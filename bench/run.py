@@ -67,7 +67,7 @@ class Ours:
         self.planner = MetricPlanner.load(checkpoint, **options)
 
     def cold(self, scene):
-        getattr(self.planner, "clear_cache", self.planner._cache.clear)()
+        self.planner.clear_cache()
         return self._plan(scene, stages=True)
 
     def warm(self, scene):
@@ -138,9 +138,9 @@ def run_suite(scenes, methods: dict, reps: int, warmup: int, reps_of=None, log=p
 # ---------------------------------------------------------------------------- sections
 def section_suite(cfg, avail, ours: Ours, scenes, reps, rrt_budgets, log, floor=False) -> dict:
     methods = {"ours (cold: field+graph+search+refine+verify)": ours.cold, "ours (warm: cached scene)": ours.warm}
-    if ours.planner.compiled:       # the same planner without numba (backend="numpy"), for reference
-        plain = Ours(cfg.checkpoint, grid_size=cfg.grid, backend="numpy")
-        methods["numpy kernels (ours without numba), cold"] = plain.cold
+    if ours.planner.compiled:       # the same planner with the torch reference field (backend="torch")
+        plain = Ours(cfg.checkpoint, grid_size=cfg.grid, backend="torch")
+        methods["torch reference field (ours, backend=torch), cold"] = plain.cold
     methods.update(peer_methods(cfg, avail, cfg.grid, rrt_budgets))
     if floor:
         bare = {}
@@ -207,22 +207,21 @@ def section_obstacles(cfg, avail, log) -> dict:
 
 
 def composer_times(planner, scene, reps: int) -> dict:
-    """The Composer alone on the 101² lattice (float32, one thread): exact, and with the planner's cut-off."""
-    if not getattr(planner, "_fast", False):
+    """The compiled Composer alone on the 101² lattice (float32, one thread): exact, and with the planner's cut-off."""
+    if not planner.compiled:
         return {}
-    from metric_planner_ros.core import planner as core_planner
-    from metric_planner_ros.core.fastfield import compose_tables, lattice_tiles
-    tab = planner._tables(scene, scene.goal)
+    from metric_planner_ros.core.metric.composer_kernel import compose_rows, lattice_tiles
+    from metric_planner_ros.core.metric.field import FIELD_CUTOFF, TILE
+    tab = planner.field.tables(scene.obstacles, scene.goal)
     xs = np.linspace(scene.bounds[0], scene.bounds[1], 101)
     ys = np.linspace(scene.bounds[2], scene.bounds[3], 101)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.stack([gx.ravel(), gy.ravel()], -1)
-    perm, ranges = lattice_tiles(101, 16 if planner.compiled or tab.K > 8 else 32)   # as the planner tiles
+    perm, ranges = lattice_tiles(101, TILE)    # as the planner tiles
     tiled = pts[perm]
     res = {}
-    for name, fn in (("exact", lambda: compose_tables(tab, pts, np.float32, threads=1)),
-                     ("cutoff", lambda: compose_tables(tab, tiled, np.float32, threads=1, ranges=ranges,
-                                                       cutoff=core_planner.FIELD_CUTOFF))):
+    for name, fn in (("exact", lambda: compose_rows(tab, pts, np.float32)),
+                     ("cutoff", lambda: compose_rows(tab, tiled, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF))):
         fn()
         ts = []
         for _ in range(reps):
@@ -255,11 +254,10 @@ def section_profile(cfg, log) -> dict:
     total = root.time if root else 0.0
     selft: dict[str, float] = {}
     stage_time: dict[str, float] = {}
-    names = {"_prepare", "_refine", "dijkstra", "_exact_cost", "path_cost", "compose_tables", "compose_lie",
-             "lie_field", "slot_params", "_tables", "_edge_costs", "_guarded", "expsym_np", "expsym", "lbfgs",
-             "value_grad", "_entry_node", "polyline_clearance", "csr_matrix", "minimize", "step",
-             "compose_rows", "lattice_metric", "guard_mask", "edge_costs", "refine_lbfgs", "dijkstra_grid",
-             "path_samples", "metric_length", "entry_node"}
+    names = {"_prepare", "_search", "smooth", "_exact_cost", "exact_cost", "path_cost", "compose_lie", "lie_field",
+             "slot_params", "tables", "lattice", "compose_rows", "lattice_metric", "guarded_edges", "edge_costs",
+             "shortest_tree", "refine_lbfgs", "path_samples", "metric_length", "entry_node", "polyline_clearance",
+             "expsym"}
 
     def key(frame):
         return f"{frame.function} ({Path(frame.file_path or '?').name}:{frame.line_no})"

@@ -6,8 +6,8 @@ import math
 import numpy as np
 
 from metric_planner_ros.core import Scene
-from metric_planner_ros.core.exact import shortest_path
-from metric_planner_ros.core.suites import load_named_suite
+from metric_planner_ros.core.world.exact import shortest_path
+from metric_planner_ros.core.research.suites import load_named_suite
 
 GRID_SCENE = "3obs_spread"          # the paper scene used for the grid-size series
 OBSTACLE_RADIUS = 0.1

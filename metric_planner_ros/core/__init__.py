@@ -1,15 +1,19 @@
-"""Pure-Python core (never imports rclpy): scene, metric network, path cost, geodesic planner.
+"""Pure-Python core (never imports rclpy), by stage: ``world`` -> ``metric`` -> ``plan``, and ``research`` above.
 
-The scene names import without torch (fast for small tools such as ``metric_planner_scene``);
-the network and planner names load torch on first access.
+``docs/DESIGN.md`` maps every stage, module and function to the paper's equations. The scene names
+import without torch (fast for small tools such as ``metric_planner_scene``); the network and
+planner names load torch and numba on first access. ``core.scene``, ``core.geometry``,
+``core.exact`` and ``core.planner`` are the module paths docs/API.md names; they re-export the
+stage modules.
 """
 from importlib import import_module
 
-from .scene import Problem, Scene, SceneError, default_scene, load_scene, load_suite, save_scene, save_suite
+from .world.scene import (Problem, Scene, SceneError, default_scene, load_scene, load_suite, save_scene,
+                          save_suite)
 
-_LAZY = {"CheckpointError": "checkpoint", "load_checkpoint": "checkpoint", "save_checkpoint": "checkpoint",
-         "MetricNet": "model", "ModelConfig": "model", "REASONS": "planner", "MetricPlanner": "planner",
-         "PlanResult": "planner"}
+_LAZY = {"CheckpointError": "metric.checkpoint", "load_checkpoint": "metric.checkpoint",
+         "save_checkpoint": "metric.checkpoint", "MetricNet": "metric.model", "ModelConfig": "metric.model",
+         "REASONS": "plan.result", "MetricPlanner": "plan.planner", "PlanResult": "plan.result"}
 
 __all__ = sorted(["Problem", "Scene", "SceneError", "default_scene", "load_scene", "load_suite", "save_scene",
                   "save_suite", *_LAZY])

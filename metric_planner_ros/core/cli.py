@@ -8,10 +8,11 @@ import json
 import math
 import sys
 
-from .scene import SceneError, load_scene
+from .world.scene import SceneError, load_scene
 
 # modules that register subcommands through add_cli(subparsers), when present
-SUBCOMMAND_MODULES = ("core.train", "core.evaluate", "core.figures", "core.results")
+SUBCOMMAND_MODULES = ("core.research.train", "core.research.evaluate", "core.research.figures",
+                      "core.research.results")
 
 
 def _add_planner_args(p: argparse.ArgumentParser) -> None:
@@ -24,14 +25,14 @@ def _add_planner_args(p: argparse.ArgumentParser) -> None:
 
 
 def make_planner(args):
-    from .planner import MetricPlanner
+    from .plan.planner import MetricPlanner
     return MetricPlanner.load(args.checkpoint, grid_size=args.grid_size, neighbourhood=args.neighbourhood,
                               guard=not args.no_guard, refine=not args.no_refine, robot_radius=args.robot_radius)
 
 
 def cmd_plan(args) -> int:
-    from .exact import shortest_path_length
-    from .geometry import inflate
+    from .world.exact import shortest_path_length
+    from .world.geometry import inflate
     try:
         scene = load_scene(args.scene)
     except SceneError as e:

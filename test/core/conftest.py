@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from core_fields import FieldModel, constant_h
-from metric_planner_ros.core.model import MetricNet, ModelConfig
+from metric_planner_ros.core.metric.model import MetricNet, ModelConfig
 
 
 @pytest.fixture

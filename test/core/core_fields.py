@@ -2,7 +2,7 @@
 import numpy as np
 import torch
 
-from metric_planner_ros.core.model import MetricNet, ModelConfig
+from metric_planner_ros.core.metric.model import MetricNet, ModelConfig
 
 
 class FieldModel(MetricNet):

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from metric_planner_ros.core import CheckpointError, MetricNet, MetricPlanner, ModelConfig, default_scene
-from metric_planner_ros.core.checkpoint import load_checkpoint, save_checkpoint
+from metric_planner_ros.core.metric.checkpoint import load_checkpoint, save_checkpoint
 
 OBS = torch.tensor([[0.0, 0.0, 0.3]], dtype=torch.float64)
 GOAL = torch.tensor([1.0, 1.0], dtype=torch.float64)
@@ -65,7 +65,7 @@ def test_wrong_shape_is_named(tmp_path):
     path = save_checkpoint(small, tmp_path / "s.pt")
     blob = torch.load(path, weights_only=True)
     blob["config"]["enc_hidden"] = 128          # config now disagrees with the tensors
-    from metric_planner_ros.core.checkpoint import state_checksum
+    from metric_planner_ros.core.metric.checkpoint import state_checksum
     blob["meta"]["sha256"] = state_checksum(blob["config"], blob["state_dict"])
     torch.save(blob, path)
     with pytest.raises(CheckpointError, match="encoder.mlp.0.weight"):

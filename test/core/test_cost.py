@@ -2,8 +2,8 @@ import math
 
 import torch
 
-from metric_planner_ros.core.cost import path_cost, polyline_cost
-from metric_planner_ros.core.lie import expsym
+from metric_planner_ros.core.metric.cost import path_cost, polyline_cost
+from metric_planner_ros.core.metric.lie import expsym
 
 
 def const_metric(a, b, c):

@@ -8,12 +8,12 @@ import torch
 
 from core_fields import FieldModel, constant_h
 from metric_planner_ros.core.cli import build_parser
-from metric_planner_ros.core.evaluate import (evaluate_scene, evaluate_suite, negative_paths, straight_penetrates,
+from metric_planner_ros.core.research.evaluate import (evaluate_scene, evaluate_suite, negative_paths, straight_penetrates,
                                               summarize, through_gap)
-from metric_planner_ros.core.exact import shortest_path
-from metric_planner_ros.core.geometry import polyline_length
-from metric_planner_ros.core.planner import MetricPlanner, PlanResult
-from metric_planner_ros.core.scene import Scene
+from metric_planner_ros.core.world.exact import shortest_path
+from metric_planner_ros.core.world.geometry import polyline_length
+from metric_planner_ros.core.plan.planner import MetricPlanner, PlanResult
+from metric_planner_ros.core.world.scene import Scene
 
 B = (-1.5, 1.5, -1.5, 1.5)
 

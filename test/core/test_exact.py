@@ -1,4 +1,4 @@
-"""Tests for the exact tangent-visibility-graph shortest path (metric_planner_ros.core.exact)."""
+"""Tests for the exact tangent-visibility-graph shortest path (metric_planner_ros.core.world.exact)."""
 import math
 import time
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from metric_planner_ros.core.exact import shortest_path, shortest_path_length
+from metric_planner_ros.core.world.exact import shortest_path, shortest_path_length
 
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 START, GOAL = (-1.0, -1.0), (1.0, 1.0)

@@ -3,7 +3,7 @@ import pytest
 import scipy.linalg as sl
 import torch
 
-from metric_planner_ros.core.lie import (B_ANISO, B_ISO, B_SHEAR, bound_sym, expsym, generator_matrices, rotsym,
+from metric_planner_ros.core.metric.lie import (B_ANISO, B_ISO, B_SHEAR, bound_sym, expsym, generator_matrices, rotsym,
                                          spd_eig, sym_to_matrix)
 
 

@@ -3,8 +3,8 @@ import math
 import pytest
 import torch
 
-from metric_planner_ros.core.lie import spd_eig
-from metric_planner_ros.core.model import MetricNet, ModelConfig, Router
+from metric_planner_ros.core.metric.lie import spd_eig
+from metric_planner_ros.core.metric.model import MetricNet, ModelConfig, Router
 
 OBS = torch.tensor([[0.0, 0.0, 0.3], [0.5, 0.5, 0.3], [-0.6, 0.4, 0.2]], dtype=torch.float64)
 GOAL = torch.tensor([1.0, 1.0], dtype=torch.float64)

@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from metric_planner_ros.core import MetricPlanner, Scene, default_scene
-from metric_planner_ros.core.exact import shortest_path_length
-from metric_planner_ros.core.geometry import polyline_clearance, polyline_length
+from metric_planner_ros.core.world.exact import shortest_path_length
+from metric_planner_ros.core.world.geometry import polyline_clearance, polyline_length
 
 from core_fields import FieldModel, constant_h
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import yaml
 
-from metric_planner_ros.core.scene import (Scene, SceneError, default_scene, load_scene, load_suite, save_scene,
+from metric_planner_ros.core.world.scene import (Scene, SceneError, default_scene, load_scene, load_suite, save_scene,
                                            save_suite)
 
 GOOD = {"name": "t", "bounds": [-1.5, 1.5, -1.5, 1.5], "start": [-1.0, -1.0], "goal": [1.0, 1.0],

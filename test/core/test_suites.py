@@ -1,4 +1,4 @@
-"""Tests for the scene suites (config/scenes/*.yaml and metric_planner_ros.core.suites)."""
+"""Tests for the scene suites (config/scenes/*.yaml and metric_planner_ros.core.research.suites)."""
 import math
 from pathlib import Path
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import yaml
 
-from metric_planner_ros.core import suites
-from metric_planner_ros.core.exact import shortest_path
+from metric_planner_ros.core.research import suites
+from metric_planner_ros.core.world.exact import shortest_path
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "config" / "scenes"
@@ -132,7 +132,7 @@ def test_random_file_matches_generator():
 
 def test_validation_file_matches_generator_and_header():
     text = (SCENES / "validation.yaml").read_text()
-    assert "python -m metric_planner_ros.core.suites --write-validation" in text.splitlines()[1]
+    assert "python -m metric_planner_ros.core.research.suites --write-validation" in text.splitlines()[1]
     assert raw_suite("validation.yaml") == suites.validation_suite()
 
 
@@ -222,7 +222,7 @@ def test_write_suite_roundtrip(tmp_path):
 
 
 def test_scene_class_accepts_suite_dicts():
-    scene_mod = pytest.importorskip("metric_planner_ros.core.scene")
+    scene_mod = pytest.importorskip("metric_planner_ros.core.world.scene")
     for name in ("paper", "stress", "validation", "train"):
         for d in suites.load_named_suite(name):
             sc = scene_mod.Scene.from_dict(d)

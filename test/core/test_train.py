@@ -7,10 +7,10 @@ import pytest
 import torch
 
 from metric_planner_ros.core import MetricPlanner, default_scene, load_checkpoint
-from metric_planner_ros.core.checkpoint import SHIPPED
+from metric_planner_ros.core.metric.checkpoint import SHIPPED
 from metric_planner_ros.core.cli import build_parser
-from metric_planner_ros.core.geometry import polyline_clearance
-from metric_planner_ros.core.train import (TrainConfig, negative_paths, perturb, positive_paths, project_out,
+from metric_planner_ros.core.world.geometry import polyline_clearance
+from metric_planner_ros.core.research.train import (TrainConfig, negative_paths, perturb, positive_paths, project_out,
                                            read_history, recipe_config, run, train)
 
 TINY = dict(n_pos=4, n_neg=8, waypoints=31, astar_grid=41, n_sup=256, threads=1)

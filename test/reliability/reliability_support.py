@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from visualization_msgs.msg import Marker, MarkerArray
 
-from metric_planner_ros.core.geometry import polyline_clearance
+from metric_planner_ros.core.world.geometry import polyline_clearance
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.node import MetricPlannerNode
 

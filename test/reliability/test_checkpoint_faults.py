@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import torch
 
-from metric_planner_ros.core.checkpoint import save_checkpoint, state_checksum
-from metric_planner_ros.core.model import MetricNet, ModelConfig
+from metric_planner_ros.core.metric.checkpoint import save_checkpoint, state_checksum
+from metric_planner_ros.core.metric.model import MetricNet, ModelConfig
 from reliability_support import FUZZ_PARAMS, check_verified_path
 from ros_harness import REPO, Harness, executable
 

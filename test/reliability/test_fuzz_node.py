@@ -26,7 +26,7 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker, MarkerArray
 
 from fuzz_profiles import fuzz
-from metric_planner_ros.core.scene import Scene, SceneError
+from metric_planner_ros.core.world.scene import Scene, SceneError
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.node import LIMIT_PARAMS, MARKERS_PER_OBSTACLE, PARAMETERS, MetricPlannerNode
 from reliability_support import (REFUSALS, apply_markers_reference, check_failed_answer, check_verified_path,

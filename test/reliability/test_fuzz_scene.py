@@ -16,7 +16,7 @@ from hypothesis import event, given
 from hypothesis import strategies as st
 
 from fuzz_profiles import fuzz
-from metric_planner_ros.core.scene import MAX_FILE_BYTES, Scene, SceneError, load_scene, load_suite
+from metric_planner_ros.core.world.scene import MAX_FILE_BYTES, Scene, SceneError, load_scene, load_suite
 
 CODES = {'NON_FINITE', 'BAD_RADIUS', 'BAD_BOUNDS', 'START_OUTSIDE_MAP', 'GOAL_OUTSIDE_MAP', 'UNKNOWN_KEY',
          'BAD_TYPE', 'MISSING_KEY', 'BAD_FILE'}

@@ -19,7 +19,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
-from metric_planner_ros.core.geometry import polyline_clearance
+from metric_planner_ros.core.world.geometry import polyline_clearance
 from metric_planner_ros.ros import conversions as conv
 from reliability_support import FUZZ_PARAMS, REASONS, Recorder, check_verified_path, inflated, path_of
 from results import write_results

@@ -10,7 +10,7 @@ import numpy as np
 from nav_msgs.msg import Path as PathMsg
 from visualization_msgs.msg import MarkerArray
 
-from metric_planner_ros.core.geometry import polyline_clearance
+from metric_planner_ros.core.world.geometry import polyline_clearance
 from metric_planner_ros.ros import conversions as conv, scene_publisher
 from ros_harness import REPO, executable, late_join
 

@@ -10,7 +10,7 @@ from nav_msgs.srv import GetPlan
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ros_harness import late_join, wait_for
-from metric_planner_ros.core.geometry import polyline_clearance
+from metric_planner_ros.core.world.geometry import polyline_clearance
 from metric_planner_ros.ros import conversions as conv
 
 TRAIN_DISCS = np.array([[0.0, 0.0, 0.3], [0.5, 0.5, 0.3]])

@@ -14,10 +14,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from . import features
+from .features import FEAT_DIM
 from .lie import bound_sym, expsym
 
 N_GENERATORS = 3
-FEAT_DIM = 7  # keypoint features, see keypoint_features()
 DIR_BASES = ("goal", "normal", "tangent")
 KERNEL_SOURCES = ("goal", "obstacle")
 
@@ -58,13 +59,9 @@ class ModelConfig:
 
 
 def keypoint_features(obstacles: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    """(K=N+1, 7) features: position, radius, offset to goal, is_obstacle, is_goal (goal last)."""
-    n = obstacles.shape[0]
-    dt = goal.dtype
-    obs = torch.cat([obstacles[:, :2], obstacles[:, 2:3], goal[None, :] - obstacles[:, :2],
-                     torch.ones(n, 1, dtype=dt), torch.zeros(n, 1, dtype=dt)], 1)
-    g = torch.cat([goal, torch.zeros(3, dtype=dt), torch.tensor([0.0, 1.0], dtype=dt)])[None]
-    return torch.cat([obs, g], 0)
+    """``metric.features.keypoint_features`` as a tensor of the goal's dtype (features carry no gradient)."""
+    f = features.keypoint_features(obstacles.detach().cpu().double().numpy(), goal.detach().cpu().double().numpy())
+    return torch.as_tensor(f, dtype=goal.dtype)
 
 
 def sim2_transform(f: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:

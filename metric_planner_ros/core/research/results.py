@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 SUITES = ("paper", "stress", "random", "corridor", "validation", "train")
 REPORT_SUITES = ("paper", "stress", "random", "corridor")
 MODES = ("guarded", "metric")
@@ -389,7 +389,7 @@ def section_separation(ev) -> list[str]:
              "|---|---|---|---|"]
     import numpy as np
     from .evaluate import load_scenes
-    from .geometry import segments_clearance
+    from ..world.geometry import segments_clearance
     for suite in ("paper", "stress"):
         scenes = {s.name: s for s in load_scenes(suite)}
         for r in ev["suites"][suite]["guarded"]["scenes"]:
@@ -525,11 +525,11 @@ def closing_note(ev) -> list[str]:
 
 def run_results(out_md: Path, runs_dir: Path, fig_dir: Path, checkpoint=None, command="metric-planner results",
                 figures: bool = True) -> Path:
-    from .checkpoint import SHIPPED
+    from ..metric.checkpoint import SHIPPED
     from .evaluate import evaluate_checkpoint
     t0 = time.perf_counter()
     ev = evaluate_checkpoint(checkpoint, SUITES)
-    from .checkpoint import load_checkpoint
+    from ..metric.checkpoint import load_checkpoint
     _, meta = load_checkpoint(checkpoint or SHIPPED)
     runs = load_runs(runs_dir)
     write_summary_csv(runs, runs_dir.parent / "summary.csv")
@@ -556,15 +556,13 @@ def run_results(out_md: Path, runs_dir: Path, fig_dir: Path, checkpoint=None, co
 
 
 def planner_version() -> str:
-    """Short SHA-256 over the sources that determine evaluation results (planner and evaluation code)."""
+    """Short SHA-256 over the sources that determine evaluation results (world, metric, plan, evaluation)."""
     import hashlib
     h = hashlib.sha256()
-    core = Path(__file__).resolve().parent
-    for name in ("planner.py", "fastfield.py", "fastrefine.py", "jit.py", "geometry.py", "exact.py", "cost.py", "lie.py",
-                 "model.py", "evaluate.py"):
-        p = core / name
-        if p.is_file():
-            h.update(name.encode() + p.read_bytes())
+    core = Path(__file__).resolve().parents[1]
+    files = sorted(p for d in ("world", "metric", "plan") for p in (core / d).glob("*.py"))
+    for p in files + [core / "compile.py", core / "research" / "evaluate.py"]:
+        h.update(str(p.relative_to(core)).encode() + p.read_bytes())
     return h.hexdigest()[:12]
 
 
@@ -598,7 +596,7 @@ def store_run(checkpoint: str | Path, name: str, runs_dir: Path, copy_history: b
     history next to the checkpoint is copied beside it (``<name>.csv``) when present.
     """
     import shutil
-    from .checkpoint import load_checkpoint
+    from ..metric.checkpoint import load_checkpoint
     from .evaluate import evaluate_checkpoint
     if not RUN_RE.match(name):
         raise ValueError(f"run name {name!r} must look like <group>_s<seed>")

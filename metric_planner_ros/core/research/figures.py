@@ -116,7 +116,7 @@ def fig_metric_ellipses(planner, out: Path) -> Path:
 
 
 def fig_geodesics(planner, out: Path) -> Path:
-    from .exact import shortest_path
+    from ..world.exact import shortest_path
     plt = _plt()
     scenes = _paper_scenes()
     names = ("1obs_centre", "2obs_diagonal", "3obs_cluster", "3obs_spread")
@@ -177,7 +177,7 @@ def fig_training_loss(histories: dict[str, list[dict]], out: Path, epochs_per_st
 
 def fig_frame_params(model, out: Path) -> Path:
     import torch
-    from .scene import default_scene
+    from ..world.scene import default_scene
     plt = _plt()
     s = default_scene()
     dt = next(model.parameters()).dtype
@@ -293,9 +293,9 @@ def make_figures(out: str | Path, checkpoint: str | Path | None = None, history:
                  evals: dict[str, Any] | None = None, paper_numbers: dict | None = None,
                  extra_histories: dict[str, str] | None = None) -> list[Path]:
     """Write every figure to ``out``; ``evals`` may carry precomputed guarded results per suite."""
-    from .checkpoint import SHIPPED
+    from ..metric.checkpoint import SHIPPED
     from .evaluate import evaluate_suite, load_scenes
-    from .planner import MetricPlanner
+    from ..plan.planner import MetricPlanner
     from .train import read_history
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -28,9 +28,9 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .exact import shortest_path
-from .geometry import polyline_clearance, segments_clearance
-from .scene import Scene
+from ..world.exact import shortest_path
+from ..world.geometry import polyline_clearance, segments_clearance
+from ..world.scene import Scene
 
 MODES = ("guarded", "metric")
 
@@ -184,7 +184,7 @@ def load_scenes(suite: str) -> list[Scene]:
 def evaluate_checkpoint(checkpoint: str | Path | None, suites: Sequence[str], modes: Sequence[str] = MODES,
                         with_path: bool = False, **planner_options) -> dict[str, Any]:
     """Evaluate one checkpoint (None = shipped) on several suites and modes: {suite: {mode: result}}."""
-    from .planner import MetricPlanner
+    from ..plan.planner import MetricPlanner
     planner = MetricPlanner.load(checkpoint, **planner_options)
     out: dict[str, Any] = {"checkpoint": str(checkpoint) if checkpoint else planner.meta.get("source"),
                            "meta": {k: planner.meta.get(k) for k in ("recipe", "seed", "epochs", "wall_time_s",
@@ -231,7 +231,7 @@ def format_table(result: dict[str, Any]) -> str:
 
 
 def cmd_eval(args) -> int:
-    from .planner import MetricPlanner
+    from ..plan.planner import MetricPlanner
     try:
         scenes = load_scenes(args.suite)
     except (ValueError, OSError) as e:

@@ -25,7 +25,7 @@ import torch
 
 from .model import MetricNet, ModelConfig
 
-SHIPPED = Path(__file__).resolve().parent.parent / "weights" / "default.pt"
+SHIPPED = Path(__file__).resolve().parents[2] / "weights" / "default.pt"
 MAX_BYTES = 256 << 20     # checkpoints larger than this are refused unread
 
 

@@ -30,12 +30,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from .checkpoint import save_checkpoint
-from .cost import polyline_cost
-from .geometry import polyline_clearance, polyline_length, resample_polyline, segments_clearance
-from .lie import expsym
-from .model import MetricNet, ModelConfig, strict_from_dict
-from .scene import Scene, default_scene
+from ..metric.checkpoint import save_checkpoint
+from ..metric.cost import polyline_cost
+from ..world.geometry import polyline_clearance, polyline_length, resample_polyline, segments_clearance
+from ..metric.lie import expsym
+from ..metric.model import MetricNet, ModelConfig, strict_from_dict
+from ..world.scene import Scene, default_scene
 
 RECIPES = ("paper", "default")
 

@@ -1,0 +1,215 @@
+"""The Composer of Alg. 1 compiled: H(s) = Σ_k Σ_i H_i(s) (Eq. h_slot, Eq. superposition) at many points.
+
+``metric.model.compose_lie`` is the differentiable torch reference (training, tests). This kernel
+computes the same sums for inference, in one compiled loop nest per block of points, with every
+intermediate in registers or a block-sized scratch row. It reads per-(keypoint, slot) tables that
+``metric.router_kernel.scene_tables`` derives once per scene:
+
+* RotSym needs no rotation step: rotating the blended direction v by Δθ before taking its double
+  angle is rotating the double angle by 2Δθ, so the Δθ rotation is folded into per-slot blend
+  weights; a shear slot is an aniso slot turned by 45° (RotSym(B_shear, v) = RotSym(B_aniso,
+  R(π/4) v)), so all 6 non-iso slots share one formula and iso slots need no direction;
+* the kernel exp(-rate (d²/r²)^{p/2}) is exp(-exp(p/2 ln d² + ln rate - p/2 ln r²)): one
+  logarithm per (keypoint, point), then an fma and two exps per slot (``metric.fexp``);
+* the goal keypoint's two kernels share centre (the goal) and scale (r̂) and merge into one.
+
+Cut-off: a kernel term whose bound at the block's nearest point to its centre (direction factors
+≤ 1) is below ``cutoff`` is skipped on that block: every H component changes by at most
+18·cutoff per skipped keypoint. ``cutoff=0`` is exact. test/core/test_kernels.py compares this
+kernel with ``compose_lie`` (1e-12 relative in float64).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..compile import njit_fast
+from .fexp import fexp
+
+
+@njit_fast
+def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, iso, cutoff_log, out,
+             eps_k, eps_d, one, two):
+    """H components into out (3,P) for points (px, py), per block [starts[b], ends[b]).
+
+    Tables per (keypoint k, slot s): wg/wo the signed goal-/keypoint-centred kernel weights
+    (g a sgn w_ker), hp = p/2, cg/co = ln(rate) - hp ln(r^2) of the two kernels, blend (K, 12, 4)
+    the direction rows of the 6 non-iso slots (Δθ and the shear's 45° folded in), iso[s] whether
+    slot s is isotropic. A kernel term is skipped on a block when its bound at the block's
+    nearest point to its centre is below exp(cutoff_log) (cutoff_log = -inf: nothing skipped).
+    """
+    K, S = wg.shape
+    B = 0
+    for b in range(starts.shape[0]):
+        B = max(B, ends[b] - starts[b])
+    dt = out.dtype
+    lg = np.empty(B, dt)
+    ux = np.empty(B, dt)
+    uy = np.empty(B, dt)
+    lk = np.empty(B, dt)
+    nx = np.empty(B, dt)
+    ny = np.empty(B, dt)
+    mag = np.empty(B, dt)
+    ha = np.empty(B, dt)
+    hb = np.empty(B, dt)
+    hc = np.empty(B, dt)
+    live_g = np.zeros(wg.shape[1], dtype=np.bool_)
+    live_o = np.zeros(wg.shape[1], dtype=np.bool_)
+    for b in range(starts.shape[0]):
+        a0, a1 = starts[b], ends[b]
+        n = a1 - a0
+        # bounding box of the block, for the cut-off
+        xlo, xhi, ylo, yhi = px[a0], px[a0], py[a0], py[a0]
+        for j in range(a0, a1):
+            xlo = min(xlo, px[j])
+            xhi = max(xhi, px[j])
+            ylo = min(ylo, py[j])
+            yhi = max(yhi, py[j])
+        for j in range(n):
+            ex = gx0 - px[a0 + j]
+            ey = gy0 - py[a0 + j]
+            d2 = ex * ex + ey * ey
+            lg[j] = math.log(d2 + eps_k)
+            inv = one / math.sqrt(d2 + eps_d)
+            ux[j] = ex * inv
+            uy[j] = ey * inv
+            ha[j] = 0.0
+            hb[j] = 0.0
+            hc[j] = 0.0
+        dgx = max(max(xlo - gx0, gx0 - xhi), 0.0)
+        dgy = max(max(ylo - gy0, gy0 - yhi), 0.0)
+        lbg = math.log(dgx * dgx + dgy * dgy + 1e-12)
+        for k in range(K):
+            xk, yk = kx[k], ky[k]
+            dkx = max(max(xlo - xk, xk - xhi), 0.0)
+            dky = max(max(ylo - yk, yk - yhi), 0.0)
+            lbk = math.log(dkx * dkx + dky * dky + 1e-12)
+            # which kernel terms are live on this block; keypoint-centred ones need ln d_k^2, every
+            # live non-iso slot needs the keypoint's normal: each is computed once per block
+            need_lk, need_n = False, False
+            for s in range(S):
+                lg_ok = wg[k, s] != 0.0 and math.log(abs(wg[k, s])) - math.exp(hp[k, s] * lbg + cg[k, s]) > cutoff_log
+                lo_ok = wo[k, s] != 0.0 and math.log(abs(wo[k, s])) - math.exp(hp[k, s] * lbk + co[k, s]) > cutoff_log
+                live_g[s], live_o[s] = lg_ok, lo_ok
+                need_lk = need_lk or lo_ok
+                need_n = need_n or ((lg_ok or lo_ok) and not iso[s])
+            if need_lk or need_n:
+                for j in range(n):
+                    dx = px[a0 + j] - xk
+                    dy = py[a0 + j] - yk
+                    d2 = dx * dx + dy * dy
+                    lk[j] = math.log(d2 + eps_k)
+                    inv = one / math.sqrt(d2 + eps_d)
+                    nx[j] = dx * inv
+                    ny[j] = dy * inv
+            r = 0
+            for s in range(S):
+                w_g, w_o, h, c_g, c_o = wg[k, s], wo[k, s], hp[k, s], cg[k, s], co[k, s]
+                if not iso[s]:
+                    r += 1
+                if not (live_g[s] or live_o[s]):
+                    continue
+                if live_g[s] and live_o[s]:
+                    for j in range(n):
+                        mag[j] = w_g * fexp(-fexp(h * lg[j] + c_g)) + w_o * fexp(-fexp(h * lk[j] + c_o))
+                elif live_g[s]:
+                    for j in range(n):
+                        mag[j] = w_g * fexp(-fexp(h * lg[j] + c_g))
+                else:
+                    for j in range(n):
+                        mag[j] = w_o * fexp(-fexp(h * lk[j] + c_o))
+                if iso[s]:
+                    for j in range(n):
+                        ha[j] += mag[j]
+                        hc[j] += mag[j]
+                else:
+                    i = r - 1
+                    bx0, bx1, bx2, bx3 = blend[k, i, 0], blend[k, i, 1], blend[k, i, 2], blend[k, i, 3]
+                    by0, by1, by2, by3 = blend[k, 6 + i, 0], blend[k, 6 + i, 1], blend[k, 6 + i, 2], blend[k, 6 + i, 3]
+                    for j in range(n):
+                        vx = bx0 * ux[j] + bx1 * uy[j] + bx2 * nx[j] + bx3 * ny[j]
+                        vy = by0 * ux[j] + by1 * uy[j] + by2 * nx[j] + by3 * ny[j]
+                        q = mag[j] / (vx * vx + vy * vy + eps_d)
+                        cc = q * (vx * vx - vy * vy)
+                        ha[j] += cc
+                        hc[j] -= cc
+                        hb[j] += two * q * vx * vy
+        for j in range(n):
+            out[0, a0 + j] = ha[j]
+            out[1, a0 + j] = hb[j]
+            out[2, a0 + j] = hc[j]
+
+
+class SceneTables:
+    """A scene's per-(keypoint, slot) Composer tables (float64), obstacles first, the goal keypoint last.
+
+    wg/wo (K, 9): signed goal-/keypoint-centred kernel weights g·α·sgn·w_ker; hp = p/2; cg/co
+    = ln(σ d) - hp ln(r²) of the goal kernel (r̂ = range·Δs) and of the keypoint kernel
+    (r̃ = r_k·Δs; r̂ for the goal keypoint); blend (K, 12, 4): the non-iso slots' direction rows
+    (x rows then y rows) multiplying (goal-dir x, y, normal x, y), Δθ and the shear's 45° folded in.
+    """
+
+    def __init__(self, wg, wo, hp, cg, co, blend, keypoints, goal):
+        self.wg, self.wo, self.hp, self.cg, self.co, self.blend = wg, wo, hp, cg, co, blend
+        self.keypoints, self.goal = keypoints, goal
+        self.K = len(keypoints)
+        self._by_dtype: dict = {}
+
+    def arrays(self, dtype):
+        """The flat arrays ``_compose`` reads, in ``dtype`` (cached). The goal keypoint's two kernels have
+        the same centre (the goal) and scale (r̂): one kernel with weight wg + wo, its keypoint-centred
+        term off (so no normals are computed for it)."""
+        key = np.dtype(dtype).str
+        if key not in self._by_dtype:
+            c = lambda a: np.ascontiguousarray(a, dtype=dtype)
+            wg, wo = self.wg.copy(), self.wo.copy()
+            if np.array_equal(self.cg[-1], self.co[-1]):
+                wg[-1] += wo[-1]
+                wo[-1] = 0.0
+            self._by_dtype[key] = (c(self.keypoints[:, 0]), c(self.keypoints[:, 1]), dtype(self.goal[0]),
+                                   dtype(self.goal[1]), c(wg), c(wo), c(self.hp), c(self.cg), c(self.co),
+                                   c(self.blend), np.arange(self.wg.shape[1]) % 3 == 0)
+        return self._by_dtype[key]
+
+
+def compose_rows(tab: SceneTables, points, dtype=np.float64, ranges=None, cutoff: float = 0.0,
+                 block: int = 256) -> np.ndarray:
+    """Unbounded H at points (P,2) as rows (3, P): H_xx, H_xy, H_yy.
+
+    Points are processed in blocks: consecutive runs of ``block``, or the given ``ranges``
+    [(start, end)] (e.g. the tiles of ``lattice_tiles``, which make the cut-off effective).
+    """
+    pts = np.asarray(points)
+    P = len(pts)
+    out = np.empty((3, P), dtype=dtype)
+    if P == 0:
+        return out
+    if ranges is None:
+        starts = np.arange(0, P, block, dtype=np.int64)
+        ends = np.minimum(starts + block, P)
+    else:
+        starts = np.array([a for a, _ in ranges], dtype=np.int64)
+        ends = np.array([b for _, b in ranges], dtype=np.int64)
+    kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso = tab.arrays(dtype)
+    px = np.ascontiguousarray(pts[:, 0], dtype=dtype)
+    py = np.ascontiguousarray(pts[:, 1], dtype=dtype)
+    cl = math.log(cutoff) if cutoff > 0 else -1e300       # finite: the kernel is compiled with fast-math
+    _compose(px, py, starts, ends, kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso, cl, out,
+             dtype(1e-12), dtype(1e-18), dtype(1.0), dtype(2.0))
+    return out
+
+
+def lattice_tiles(m: int, tile: int = 16):
+    """Square tiles of an m x m row-major lattice: (permutation to tile order, [(start, end)] per tile)."""
+    nt = -(-m // tile)
+    side = -(-m // nt)
+    idx = np.arange(m * m).reshape(m, m)
+    perm, ranges, a = [], [], 0
+    for i in range(0, m, side):
+        for j in range(0, m, side):
+            t = idx[i:i + side, j:j + side].ravel()
+            perm.append(t)
+            ranges.append((a, a + len(t)))
+            a += len(t)
+    return np.concatenate(perm), ranges

@@ -1,0 +1,147 @@
+"""The metric field G(s) = exp(H(s)) of one model, evaluated for scenes: compiled when it can be, else torch.
+
+Two implementations of the metric exist, and only two:
+
+* torch, the differentiable reference (``metric.model``, ``metric.lie``, ``metric.cost``): training
+  and tests use it, and it is the fallback for any model the compiled kernels do not cover;
+* compiled (numba): ``metric.router_kernel`` (Encoder + Router → per-scene tables),
+  ``metric.composer_kernel`` (the Composer), ``metric.expsym_kernel`` (bound, ExpSym, exact costs).
+
+``MetricField`` picks one per model: the compiled path when the model has the stock layout
+(dense gating, 9 slots, the paper's MLP shapes) *and* its field agrees with the torch model's to
+1e-9 on probe scenes when it is built; otherwise, or with ``backend="torch"``, the torch model.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+
+from .composer_kernel import SceneTables, compose_rows
+from .cost import path_cost
+from .expsym_kernel import lattice_metric, metric_length, path_samples
+from .lie import bound_sym, expsym
+from .model import MetricNet
+from .router_kernel import CompiledRouter
+
+FIELD_CUTOFF = 1e-9   # lattice field: kernel terms provably below this on a whole tile are skipped
+EXACT_CUTOFF = 1e-15  # exact (float64) path costs: the same, far below float64 rounding of H
+TILE = 16             # lattice tile side for the compiled Composer (finer cut-off, no per-call overhead)
+BACKENDS = ("auto", "jit", "torch", "numpy")   # "numpy": the pre-0.2 name of the reference path = "torch"
+
+
+def is_stock_metricnet(model) -> bool:
+    """True when the model computes H with the stock composer (the compiled path may apply)."""
+    return (isinstance(model, MetricNet) and type(model).lie_field is MetricNet.lie_field
+            and type(model).slot_params is MetricNet.slot_params and model.cfg.n_slots == 9)
+
+
+class MetricField:
+    """Evaluates one model's metric: per-scene tables, the lattice field, G at points, exact path costs."""
+
+    def __init__(self, model: MetricNet, backend: str = "auto"):
+        self.model = model
+        # float32 twin for the torch lattice field (memory-bound elementwise work); exact costs use float64
+        self._model32 = copy.deepcopy(model).float()
+        self._router = None
+        if is_stock_metricnet(model):
+            router = CompiledRouter(model)
+            if router.usable and self._agrees(router):
+                self._router = router
+        self.backend = "auto"
+        self.set_backend(backend)
+
+    def set_backend(self, backend: str) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if backend == "jit" and self._router is None:
+            raise ValueError("backend 'jit': this model has no compiled field (not the stock layout, or its compiled "
+                             "field disagrees with torch)")
+        self.backend = backend
+
+    @property
+    def compiled(self) -> bool:
+        """True when the compiled kernels compute this model's field (else the torch reference does)."""
+        return self._router is not None and self.backend in ("auto", "jit")
+
+    @property
+    def h_max(self) -> float:
+        return float(self.model.cfg.h_max)
+
+    def _agrees(self, router: CompiledRouter, tol: float = 1e-9) -> bool:
+        """The compiled field equals the torch model's (bounded H, relative ``tol``) on probe scenes."""
+        rng = np.random.default_rng(0)
+        with torch.no_grad():
+            for k in (0, 1, 3):
+                obs = np.column_stack([rng.uniform(-1, 1, (k, 2)), rng.uniform(0.1, 0.4, k)])
+                goal = rng.uniform(-1, 1, 2)
+                pts = rng.uniform(-1.5, 1.5, (64, 2))
+                h_c = bound_sym(torch.as_tensor(compose_rows(router(obs, goal), pts).T), self.h_max).numpy()
+                h_t = self.model.lie_field(torch.as_tensor(obs), torch.as_tensor(goal), torch.as_tensor(pts)).numpy()
+                if not np.allclose(h_c, h_t, rtol=tol, atol=tol):
+                    return False
+        return True
+
+    # ------------------------------------------------------------------ per scene
+    def tables(self, obstacles, goal) -> SceneTables | None:
+        """The scene's compiled Composer tables, or None on the torch path."""
+        return self._router(obstacles, goal) if self.compiled else None
+
+    def lattice(self, tables: SceneTables | None, obstacles, goal, points: np.ndarray, tiles):
+        """Bounded H (P,3) and G = (gxx, gxy, gyy) at lattice points (P,2), float64.
+
+        ``tiles`` = (perm, ranges, points[perm]) of ``composer_kernel.lattice_tiles`` (compiled path:
+        the Composer runs in float32 tile by tile with the cut-off ``FIELD_CUTOFF``)."""
+        P = len(points)
+        if tables is not None:
+            perm, ranges, tile_pts = tiles
+            hc = compose_rows(tables, tile_pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF)
+            h = np.empty((P, 3))
+            gxx, gxy, gyy = np.empty(P), np.empty(P), np.empty(P)
+            lattice_metric(hc, perm, self.h_max, h, gxx, gxy, gyy)
+            return h, gxx, gxy, gyy
+        with torch.no_grad():
+            h = self._model32.lie_field(torch.tensor(obstacles).float(), torch.tensor(goal).float(),
+                                        torch.as_tensor(points).float()).double()
+            return (h.numpy(), *self.metric_components(h))
+
+    @staticmethod
+    def metric_components(h: torch.Tensor):
+        """(gxx, gxy, gyy) numpy arrays of ExpSym(H) for bounded H components (P,3) (torch reference)."""
+        g = expsym(h)
+        return g[:, 0, 0].numpy(), g[:, 0, 1].numpy(), g[:, 1, 1].numpy()
+
+    def at(self, obstacles, goal, points: np.ndarray) -> np.ndarray:
+        """G (P,2,2) float64 at points: the compiled Composer without cut-off, or the float64 torch model."""
+        tables = self.tables(obstacles, goal)
+        if tables is None:
+            with torch.no_grad():
+                return self.torch_metric(obstacles, goal)(torch.as_tensor(points, dtype=torch.float64)).numpy()
+        P = len(points)
+        h = np.empty((P, 3))
+        gxx, gxy, gyy = np.empty(P), np.empty(P), np.empty(P)
+        lattice_metric(compose_rows(tables, points, np.float64), np.arange(P), self.h_max, h, gxx, gxy, gyy)
+        return np.stack([gxx, gxy, gxy, gyy], -1).reshape(P, 2, 2)
+
+    def torch_metric(self, obstacles, goal):
+        """points (P,2) tensor -> G (P,2,2) float64 for this scene (the torch reference)."""
+        obs = torch.as_tensor(np.array(obstacles, float).reshape(-1, 3), dtype=torch.float64)
+        g = torch.as_tensor(np.array(goal, float).reshape(2), dtype=torch.float64)
+        params = self.model.slot_params(obs, g)
+        return lambda pts: self.model.metric(obs, g, pts, params)
+
+    def exact_cost(self, tables: SceneTables | None, obstacles, goal, path: np.ndarray, step: float) -> float:
+        """Eq. (path_cost) of a polyline under the exact float64 metric, every sub-step <= ``step``.
+
+        Compiled: consecutive samples form blocks of 64 when there are more than 8 keypoints, and kernel
+        terms below ``EXACT_CUTOFF`` on a whole block are skipped (H changes by < 2e-14 per keypoint)."""
+        if tables is None:
+            with torch.no_grad():
+                return float(path_cost(self.torch_metric(obstacles, goal), torch.as_tensor(path), step=step))
+        q, d = path_samples(np.ascontiguousarray(path, dtype=np.float64), float(step))
+        many = tables.K > 8
+        block = 64 if many else len(q)
+        ranges = [(i, min(i + block, len(q))) for i in range(0, len(q), block)]
+        h = compose_rows(tables, q, np.float64, ranges=ranges, cutoff=EXACT_CUTOFF if many else 0.0)
+        return float(metric_length(h, d, self.h_max))

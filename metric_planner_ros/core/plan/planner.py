@@ -1,0 +1,306 @@
+"""The planner pipeline: scene -> metric field -> graph -> search -> smoother -> exact verification.
+
+One request, each stage timed (``PlanResult.timings``, milliseconds):
+
+  field   H and G = exp(H) from the network on the half-spacing lattice (``metric.field``; cached per scene);
+  graph   Simpson edge costs under G, minus the edges the geometric guard removes (``plan.graph``,
+          ``plan.collision``; cached with the field);
+  search  Dijkstra from the goal's node (``plan.search``; the tree is cached, so a new start on the same
+          scene only follows predecessors);
+  refine  L-BFGS on the discretised path cost under the interpolated field, endpoints fixed (``plan.smoother``),
+          kept only when it is cheaper under the exact metric and still collision-free;
+  verify  exact clearance of the returned polyline against the (inflated) discs (``world.geometry``).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..metric.checkpoint import SHIPPED, load_checkpoint
+from ..metric.field import BACKENDS, TILE, MetricField
+from ..metric.model import MetricNet, ModelConfig
+from ..world.geometry import inflate, polyline_clearance, polyline_length
+from ..world.scene import Scene, inside_bounds, occupied_by
+from .collision import entry_node, guarded_edges, no_edges_removed
+from .graph import edge_costs
+from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_side
+from .result import REASONS, PlanResult, failed
+from .search import node_chain, shortest_tree
+from .smoother import smooth
+from .tolerance import relax_goal
+
+__all__ = ["MetricPlanner", "PlanResult", "REASONS"]
+
+_OPTION_RULES = {   # option -> (check, what a valid value is)
+    "grid_size": (lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 11 <= v <= 1001,
+                  "an int in [11, 1001]"),
+    "neighbourhood": (lambda v: v in (8, 16) and not isinstance(v, bool), "8 or 16"),
+    "guard": (lambda v: isinstance(v, bool), "a bool"),
+    "refine": (lambda v: isinstance(v, bool), "a bool"),
+    "guard_margin": (lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 1, "a number in [0, 1)"),
+    "robot_radius": (lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 10,
+                     "a number in [0, 10)"),
+    "refine_iters": (lambda v: isinstance(v, int) and 0 <= v <= 1000, "an int in [0, 1000]"),
+    "cost_step": (lambda v: isinstance(v, (int, float)) and math.isfinite(v) and 1e-4 <= v <= 1,
+                  "a number in [1e-4, 1]"),
+    "cache_size": (lambda v: isinstance(v, int) and 1 <= v <= 1024, "an int in [1, 1024]"),
+    "field_resolution": (lambda v: v in ("node", "half"), "'node' or 'half'"),
+    "search_stride": (lambda v: v in (1, 2) and not isinstance(v, bool), "1 or 2"),
+    "backend": (lambda v: v in BACKENDS, "'auto', 'jit', 'torch' or 'numpy' (= 'torch')"),
+}
+
+
+class _Prepared:
+    """Per-scene cache: the field on the half lattice and the guarded graph's dense cost array."""
+
+    def __init__(self, h_half, graph, t_field: float, t_graph: float, tables):
+        self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
+        self.tables = tables          # the scene's compiled Composer tables, or None on the torch path
+        self.trees: dict[int, tuple] = {}   # goal node -> (dist, pred) of Dijkstra from the goal
+        self.goal_node = None         # (entry node of the goal,) once computed
+
+
+class MetricPlanner:
+    """Plans geodesics of the learned metric G(s) = exp(H(s)) on a grid, then refines and verifies them."""
+
+    OPTIONS = tuple(_OPTION_RULES)
+
+    def __init__(self, model: MetricNet, meta: dict | None = None, **options):
+        self.model = model.double().eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.meta = dict(meta or {})
+        self.grid_size, self.neighbourhood, self.guard, self.guard_margin = 101, 16, True, 0.002
+        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 10, 0.01, 8
+        self.field_resolution = "node"
+        self.search_stride = 2        # search graph on every 2nd lattice node; edge midpoints on the lattice
+        self.backend = "auto"
+        self.field = MetricField(self.model)
+        self._lattices: dict[tuple, Lattice] = {}
+        self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
+        self.configure(**options)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's on-disk cache) every kernel a plan runs, on a tiny scene, so that
+        the first real request is not the one that pays for it. Changes no state of this planner."""
+        tmp = copy.copy(self)
+        tmp._lattices, tmp._cache = {}, OrderedDict()
+        tmp.grid_size, tmp.refine, tmp.refine_iters = 21, True, 2
+        scene = Scene(name="warm-up", bounds=(-1.0, 1.0, -1.0, 1.0), start=np.array([-0.8, -0.8]),
+                      goal=np.array([0.8, 0.8]), obstacles=np.array([[0.0, 0.05, 0.2]]))
+        tmp.plan(scene)
+        tmp.metric_field(scene, np.linspace(-1, 1, 3), np.linspace(-1, 1, 3))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def load(cls, path: str | Path | None = None, **options) -> "MetricPlanner":
+        """Load a checkpoint (None = the shipped weights; an untrained seed-0 model if none ship)."""
+        if path is None and not SHIPPED.is_file():
+            torch.manual_seed(0)
+            return cls(MetricNet(ModelConfig()), meta={"untrained": True, "source": "seed 0, no shipped weights"},
+                       **options)
+        model, meta = load_checkpoint(SHIPPED if path is None else path)
+        meta = dict(meta, source=str(SHIPPED if path is None else path))
+        return cls(model, meta=meta, **options)
+
+    def configure(self, **options) -> None:
+        """Change options; a bad value raises ValueError naming it and changes nothing."""
+        unknown = set(options) - set(self.OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown planner option(s): {sorted(unknown)}")
+        for k, v in options.items():
+            check, what = _OPTION_RULES[k]
+            if not check(v):
+                raise ValueError(f"planner option {k}={v!r} rejected: must be {what}")
+        if "backend" in options:
+            self.field.set_backend(options["backend"])      # ValueError: 'jit' without a compiled field
+        for k, v in options.items():
+            setattr(self, k, int(v) if k in ("grid_size", "neighbourhood", "search_stride") else v)
+        if options:
+            self._cache.clear()
+
+    @property
+    def compiled(self) -> bool:
+        """True when the compiled kernels compute the metric field (graph, search and smoother always are)."""
+        return self.field.compiled
+
+    def clear_cache(self) -> None:
+        """Forget every cached per-scene field and graph (the next plan on any scene starts cold)."""
+        self._cache.clear()
+
+    # ------------------------------------------------------------------ metric
+    def metric_fn(self, scene: Scene, goal=None):
+        """points (P,2) tensor -> G (P,2,2) float64 for this scene (the torch reference network)."""
+        return self.field.torch_metric(scene.obstacles, scene.goal if goal is None else goal)
+
+    def metric_field(self, scene: Scene, xs, ys) -> np.ndarray:
+        """G at the lattice xs × ys: array (len(ys), len(xs), 2, 2), float64."""
+        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+        gx, gy = np.meshgrid(xs, ys, indexing="xy")
+        pts = np.stack([gx.ravel(), gy.ravel()], -1)
+        return self.field.at(scene.obstacles, scene.goal, pts).reshape(len(ys), len(xs), 2, 2)
+
+    def path_cost(self, scene: Scene, path: np.ndarray, goal=None) -> float:
+        """Eq. (path_cost) of a polyline under this scene's metric (torch reference, float64, sub-steps ≤ cost_step)."""
+        if len(path) < 2:
+            return 0.0
+        with torch.no_grad():
+            return self.field.exact_cost(None, scene.obstacles, scene.goal if goal is None else goal,
+                                         np.asarray(path, float), self.cost_step)
+
+    # ------------------------------------------------------------------ preparation (cached)
+    def graph_size(self) -> int:
+        """Nodes per side of the search graph: grid_size, or every 2nd node of it with search_stride=2."""
+        return graph_side(self.grid_size, self.search_stride)
+
+    def _lattice(self, bounds) -> Lattice:
+        key = (tuple(bounds), self.graph_size(), self.neighbourhood)
+        if key not in self._lattices:
+            if len(self._lattices) >= 4:
+                self._lattices.pop(next(iter(self._lattices)))
+            offsets = OFFSETS_16 if self.neighbourhood == 16 else OFFSETS_8
+            self._lattices[key] = Lattice(tuple(bounds), self.graph_size(), offsets)
+        return self._lattices[key]
+
+    def _prepare(self, scene: Scene, goal: np.ndarray, lat: Lattice) -> _Prepared:
+        key = (scene.key(), goal.tobytes(), self.grid_size, self.neighbourhood, self.guard, self.guard_margin,
+               self.robot_radius, self.field_resolution, self.search_stride, self.compiled)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        t0 = time.perf_counter()
+        # network at every node and edge midpoint (search_stride=2: that is the grid_size lattice), or at
+        # the nodes only with log-Euclidean midpoints (search_stride=1, field_resolution="node")
+        half = self.search_stride == 2 or self.field_resolution == "half"
+        pts = lat.half_points if half else lat.nodes
+        tables = self.field.tables(scene.obstacles, goal)
+        h, gxx, gxy, gyy = self.field.lattice(tables, scene.obstacles, goal, pts, lat.tiles(half, TILE))
+        if not half:
+            h = lat.node_to_half(h)
+            gxx, gxy, gyy = self.field.metric_components(torch.as_tensor(h))
+        t1 = time.perf_counter()
+        discs = inflate(scene.obstacles, self.robot_radius)
+        removed = guarded_edges(lat, discs, self.guard_margin) if self.guard and len(discs) else no_edges_removed(lat)
+        graph = edge_costs(lat, gxx, gxy, gyy, removed)
+        t2 = time.perf_counter()
+        prep = _Prepared(h, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables)
+        self._cache[key] = prep
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return prep
+
+    def _exact_cost(self, prep: _Prepared, scene: Scene, goal, path: np.ndarray) -> float:
+        return self.field.exact_cost(prep.tables, scene.obstacles, goal, path, self.cost_step)
+
+    # ------------------------------------------------------------------ planning
+    def relax_goal(self, goal: np.ndarray, discs: np.ndarray, bounds, tolerance: float) -> np.ndarray | None:
+        """Nearest free point within ``tolerance`` of an obstructed goal (GetPlan semantics), else None."""
+        return relax_goal(goal, discs, bounds, tolerance, self.guard_margin)
+
+    def plan(self, scene: Scene, start=None, goal=None, goal_tolerance: float = 0.0) -> PlanResult:
+        """Plan from start to goal (default: the scene's) on the scene's discs; never raises on bad points."""
+        t_start = time.perf_counter()
+
+        def fail(reason, message, s, g, timings=None):
+            res = failed(reason, message, s, g, timings)
+            res.timings["total"] = (time.perf_counter() - t_start) * 1e3
+            return res
+
+        start = np.asarray(scene.start if start is None else start, float).reshape(-1)
+        goal = np.asarray(scene.goal if goal is None else goal, float).reshape(-1)
+        if start.shape != (2,) or goal.shape != (2,) or not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
+            return fail("INVALID_INPUT", f"start {start.tolist()} / goal {goal.tolist()} must be finite [x, y]",
+                        start[:2] if start.size >= 2 else np.zeros(2), goal[:2] if goal.size >= 2 else np.zeros(2))
+        if not (isinstance(goal_tolerance, (int, float)) and math.isfinite(goal_tolerance) and goal_tolerance >= 0):
+            return fail("INVALID_INPUT", f"goal tolerance must be finite and >= 0, got {goal_tolerance!r}", start, goal)
+        bounds = scene.bounds
+        discs = inflate(scene.obstacles, self.robot_radius)
+        if not inside_bounds(start, bounds):
+            return fail("START_OUTSIDE_MAP", f"start {start.tolist()} outside bounds {list(bounds)}", start, goal)
+        if not inside_bounds(goal, bounds):
+            return fail("GOAL_OUTSIDE_MAP", f"goal {goal.tolist()} outside bounds {list(bounds)}", start, goal)
+        if len(occupied_by(start, discs)):
+            return fail("START_OCCUPIED", f"start {start.tolist()} inside obstacle(s) "
+                        f"{occupied_by(start, discs).tolist()} (robot_radius {self.robot_radius})", start, goal)
+        if len(occupied_by(goal, discs)):
+            relaxed = self.relax_goal(goal, discs, bounds, goal_tolerance)
+            if relaxed is None:
+                return fail("GOAL_OCCUPIED", f"goal {goal.tolist()} inside obstacle(s) "
+                            f"{occupied_by(goal, discs).tolist()} and no free point within tolerance "
+                            f"{goal_tolerance}", start, goal)
+            goal = relaxed
+
+        lat = self._lattice(bounds)
+        prep = self._prepare(scene, goal, lat)
+        timings = {"field": prep.t_field, "graph": prep.t_graph}
+        t0 = time.perf_counter()
+        grid_path = self._search(lat, prep, start, goal, discs)
+        timings["search"] = (time.perf_counter() - t0) * 1e3
+        if grid_path is None:
+            return fail("NO_VALID_PATH", f"no path from start to goal on the {lat.n}x{lat.n} grid"
+                        f"{' with the geometric guard' if self.guard else ''}", start, goal, timings)
+
+        t0 = time.perf_counter()
+        cost_grid = self._exact_cost(prep, scene, goal, grid_path)
+        path, cost, refined = grid_path, cost_grid, False
+        clear_grid = math.inf if self.guard else polyline_clearance(grid_path, discs)   # used without the guard
+        verified = None if self.guard else clear_grid   # exact clearance of `path`, when already computed
+        t_clear = 0.0                                     # time of exact clearance checks (reported as verify)
+        if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
+            cand = smooth(lat, prep.h_half, grid_path, discs if self.guard else np.zeros((0, 3)), self.refine_iters,
+                          self.search_stride, self.guard_margin)
+            if cand is not None:
+                t_c = time.perf_counter()
+                clear_c = polyline_clearance(cand, discs)
+                t_clear = time.perf_counter() - t_c
+                ok_geom = clear_c > self.guard_margin if (self.guard or clear_grid > 0) else True
+                inside = np.all((cand[:, 0] >= bounds[0]) & (cand[:, 0] <= bounds[1]) &
+                                (cand[:, 1] >= bounds[2]) & (cand[:, 1] <= bounds[3]))
+                if ok_geom and inside:
+                    c_cost = self._exact_cost(prep, scene, goal, cand)
+                    if c_cost < cost_grid:
+                        path, cost, refined, verified = cand, c_cost, True, clear_c
+        timings["refine"] = (time.perf_counter() - t0 - t_clear) * 1e3
+
+        t0 = time.perf_counter()
+        # exact clearance of the returned polyline (the refined one's was computed above, on this very array)
+        clearance = polyline_clearance(path, discs) if verified is None else verified
+        free = clearance > 0
+        timings["verify"] = (time.perf_counter() - t0 + t_clear) * 1e3
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        reason, message = ("", "ok") if free else (
+            "PATH_IN_COLLISION", f"the metric geodesic penetrates an obstacle (clearance {clearance:.4f}); "
+                                 "enable the geometric guard to exclude such paths")
+        return PlanResult(free, free, reason, message, path, start, goal, cost=cost, cost_grid=cost_grid,
+                          length=polyline_length(path), clearance=clearance, refined=refined, timings=timings)
+
+    def _search(self, lat: Lattice, prep: _Prepared, start, goal, discs) -> np.ndarray | None:
+        """The grid geodesic start -> goal (start, nodes..., goal), or None when they are not connected."""
+        s_node = entry_node(lat, start, discs, self.guard_margin, self.guard)
+        if prep.goal_node is None:          # the goal is part of the cache key: its entry node is too
+            prep.goal_node = (entry_node(lat, goal, discs, self.guard_margin, self.guard),)
+        t_node = prep.goal_node[0]
+        if s_node is None or t_node is None:
+            return None
+        # edge costs and the guard are symmetric, so one Dijkstra tree from the goal answers every
+        # start on this scene: it is cached with the scene's graph
+        tree = prep.trees.get(t_node)
+        if tree is None:
+            tree = prep.trees[t_node] = shortest_tree(lat, prep.graph, t_node)
+        dist, pred = tree
+        if not math.isfinite(dist[s_node]):
+            return None
+        return _dedupe(np.vstack([start, lat.nodes[node_chain(pred, s_node, t_node)], goal]))
+
+
+def _dedupe(path: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.any(np.abs(np.diff(path, axis=0)) > 1e-12, axis=1)
+    return path[keep]
