@@ -2,13 +2,12 @@
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import math
 import shlex
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np

@@ -27,3 +27,5 @@ except ImportError as exc:  # pragma: no cover - requirements.txt installs numba
 FASTMATH = True
 njit_fast = numba.njit(fastmath=FASTMATH, cache=True, nogil=True, error_model="numpy")
 njit = numba.njit(cache=True, nogil=True, error_model="numpy")
+njit_inline = numba.njit(inline="always", cache=True, nogil=True, error_model="numpy")   # small helpers, inlined
+njit_inline_fast = numba.njit(inline="always", fastmath=FASTMATH, cache=True, nogil=True, error_model="numpy")

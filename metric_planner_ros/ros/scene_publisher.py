@@ -18,12 +18,12 @@ import rclpy.time
 import rclpy.utilities
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Path
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
 from metric_planner_ros.core import load_scene
 from metric_planner_ros.ros import conversions as conv
+from metric_planner_ros.ros.executable import run_with_node
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -44,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _matched(node: Node, topic: str, want: str) -> bool:
+def _matched(node, topic: str, want: str) -> bool:
     infos = node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
     return any(not want or i.node_name == want for i in infos)
 
@@ -58,73 +58,69 @@ def main(args=None) -> int:
         print(f'metric_planner_scene: {e}', file=sys.stderr)
         return EXIT_USAGE
 
-    rclpy.init(args=args)
-    node = Node('metric_planner_scene')
-    try:
-        pubs = {
-            'obstacles': node.create_publisher(MarkerArray, 'obstacles', INPUT_QOS),
-            'initialpose': node.create_publisher(PoseWithCovarianceStamped, 'initialpose', INPUT_QOS),
-            'goal_pose': node.create_publisher(PoseStamped, 'goal_pose', INPUT_QOS),
-        }
-        plans = []
-        if opts.wait_plan:
-            node.create_subscription(Path, 'plan', plans.append,
-                                     QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        deadline = time.monotonic() + opts.timeout
-        while not all(_matched(node, t, opts.node) for t in pubs):
+    return run_with_node('metric_planner_scene', lambda node: _job(node, opts, scene), args, interrupted=EXIT_FAILED)
+
+
+def _job(node, opts, scene) -> int:
+    pubs = {
+        'obstacles': node.create_publisher(MarkerArray, 'obstacles', INPUT_QOS),
+        'initialpose': node.create_publisher(PoseWithCovarianceStamped, 'initialpose', INPUT_QOS),
+        'goal_pose': node.create_publisher(PoseStamped, 'goal_pose', INPUT_QOS),
+    }
+    plans = []
+    if opts.wait_plan:
+        node.create_subscription(Path, 'plan', plans.append,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    deadline = time.monotonic() + opts.timeout
+    while not all(_matched(node, t, opts.node) for t in pubs):
+        if time.monotonic() > deadline:
+            missing = [t for t in pubs if not _matched(node, t, opts.node)]
+            who = f"node '{opts.node}'" if opts.node else 'any node'
+            print(f'metric_planner_scene: timed out after {opts.timeout:g} s waiting for {who} '
+                  f'to subscribe to {", ".join(missing)}', file=sys.stderr)
+            return EXIT_FAILED
+        rclpy.spin_once(node, timeout_sec=0.05)
+    # A matched subscription seen in the graph can still be a moment away from matching
+    # our writer; wait for the publisher side too.
+    while not all(p.get_subscription_count() > 0 for p in pubs.values()):
+        if time.monotonic() > deadline:
+            print('metric_planner_scene: timed out waiting for publishers to match', file=sys.stderr)
+            return EXIT_FAILED
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+    stamp = node.get_clock().now().to_msg()
+    sent_at = node.get_clock().now().nanoseconds
+    pubs['obstacles'].publish(conv.discs_to_marker_array(scene.obstacles, opts.frame, stamp, ns=opts.ns))
+    pubs['initialpose'].publish(conv.xy_to_pose_with_covariance(*scene.start, opts.frame, stamp))
+    pubs['goal_pose'].publish(conv.xy_to_pose_stamped(*scene.goal, opts.frame, stamp))
+    for topic, pub in pubs.items():
+        remaining = max(0.1, deadline - time.monotonic())
+        if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=remaining)):
+            print(f'metric_planner_scene: {topic} was not acknowledged within {opts.timeout:g} s',
+                  file=sys.stderr)
+            return EXIT_FAILED
+    print(f"metric_planner_scene: sent scene '{scene.name}' ({len(scene.obstacles)} obstacle(s), "
+          f'start {scene.start.tolist()}, goal {scene.goal.tolist()}) in frame {opts.frame!r}')
+
+    if opts.wait_plan:
+        # The node answers each of the three messages with one plan; the last is the scene's.
+        def fresh():
+            return [p for p in plans
+                    if rclpy.time.Time.from_msg(p.header.stamp).nanoseconds >= sent_at]
+        while len(fresh()) < len(pubs):
             if time.monotonic() > deadline:
-                missing = [t for t in pubs if not _matched(node, t, opts.node)]
-                who = f"node '{opts.node}'" if opts.node else 'any node'
-                print(f'metric_planner_scene: timed out after {opts.timeout:g} s waiting for {who} '
-                      f'to subscribe to {", ".join(missing)}', file=sys.stderr)
+                print('metric_planner_scene: no plan received in time', file=sys.stderr)
                 return EXIT_FAILED
             rclpy.spin_once(node, timeout_sec=0.05)
-        # A matched subscription seen in the graph can still be a moment away from matching
-        # our writer; wait for the publisher side too.
-        while not all(p.get_subscription_count() > 0 for p in pubs.values()):
-            if time.monotonic() > deadline:
-                print('metric_planner_scene: timed out waiting for publishers to match', file=sys.stderr)
-                return EXIT_FAILED
-            rclpy.spin_once(node, timeout_sec=0.05)
-
-        stamp = node.get_clock().now().to_msg()
-        sent_at = node.get_clock().now().nanoseconds
-        pubs['obstacles'].publish(conv.discs_to_marker_array(scene.obstacles, opts.frame, stamp, ns=opts.ns))
-        pubs['initialpose'].publish(conv.xy_to_pose_with_covariance(*scene.start, opts.frame, stamp))
-        pubs['goal_pose'].publish(conv.xy_to_pose_stamped(*scene.goal, opts.frame, stamp))
-        for topic, pub in pubs.items():
-            remaining = max(0.1, deadline - time.monotonic())
-            if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=remaining)):
-                print(f'metric_planner_scene: {topic} was not acknowledged within {opts.timeout:g} s',
-                      file=sys.stderr)
-                return EXIT_FAILED
-        print(f"metric_planner_scene: sent scene '{scene.name}' ({len(scene.obstacles)} obstacle(s), "
-              f'start {scene.start.tolist()}, goal {scene.goal.tolist()}) in frame {opts.frame!r}')
-
-        if opts.wait_plan:
-            # The node answers each of the three messages with one plan; the last is the scene's.
-            def fresh():
-                return [p for p in plans
-                        if rclpy.time.Time.from_msg(p.header.stamp).nanoseconds >= sent_at]
-            while len(fresh()) < len(pubs):
-                if time.monotonic() > deadline:
-                    print('metric_planner_scene: no plan received in time', file=sys.stderr)
-                    return EXIT_FAILED
-                rclpy.spin_once(node, timeout_sec=0.05)
-            plan = fresh()[-1]
-            pts = conv.path_from_msg(plan)
-            if len(pts) == 0:
-                print('metric_planner_scene: the node published a failed (empty) plan; see its log',
-                      file=sys.stderr)
-                return EXIT_FAILED
-            print(f'metric_planner_scene: plan with {len(pts)} waypoints received')
-        return EXIT_OK
-    except KeyboardInterrupt:
-        return EXIT_FAILED
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        plan = fresh()[-1]
+        pts = conv.path_from_msg(plan)
+        if len(pts) == 0:
+            print('metric_planner_scene: the node published a failed (empty) plan; see its log',
+                  file=sys.stderr)
+            return EXIT_FAILED
+        print(f'metric_planner_scene: plan with {len(pts)} waypoints received')
+    return EXIT_OK
 
 
 if __name__ == '__main__':

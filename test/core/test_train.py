@@ -10,8 +10,9 @@ from metric_planner_ros.core import MetricPlanner, default_scene, load_checkpoin
 from metric_planner_ros.core.metric.checkpoint import SHIPPED
 from metric_planner_ros.core.cli import build_parser
 from metric_planner_ros.core.world.geometry import polyline_clearance
-from metric_planner_ros.core.research.train import (TrainConfig, negative_paths, perturb, positive_paths, project_out,
-                                           read_history, recipe_config, run, train)
+from metric_planner_ros.core.research.train import read_history, run, train
+from metric_planner_ros.core.research.train_config import TrainConfig, recipe_config
+from metric_planner_ros.core.research.train_data import negative_paths, perturb, positive_paths, project_out
 
 TINY = dict(n_pos=4, n_neg=8, waypoints=31, astar_grid=41, n_sup=256, threads=1)
 

@@ -28,7 +28,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 from fuzz_profiles import fuzz
 from metric_planner_ros.core.world.scene import Scene, SceneError
 from metric_planner_ros.ros import conversions as conv
-from metric_planner_ros.ros.node import LIMIT_PARAMS, MARKERS_PER_OBSTACLE, PARAMETERS, MetricPlannerNode
+from metric_planner_ros.ros.limits import MARKERS_PER_OBSTACLE
+from metric_planner_ros.ros.node import MetricPlannerNode
+from metric_planner_ros.ros.params import LIMIT_PARAMS, PARAMETERS
 from reliability_support import (REFUSALS, apply_markers_reference, check_failed_answer, check_verified_path,
                                  float32_tolerance, make_node, marker_arrays, path_of, pose_stamped,
                                  unwrapped)

@@ -15,7 +15,9 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker, MarkerArray
 
 from metric_planner_ros.ros import conversions as conv
-from metric_planner_ros.ros.node import MARKERS_PER_OBSTACLE, PARAMETERS, MetricPlannerNode, PlanTimeModel
+from metric_planner_ros.ros.limits import MARKERS_PER_OBSTACLE, PlanTimeModel
+from metric_planner_ros.ros.node import MetricPlannerNode
+from metric_planner_ros.ros.params import PARAMETERS
 from reliability_support import check_verified_path, make_node, path_of, unwrapped
 
 on_obstacles = unwrapped(MetricPlannerNode._on_obstacles)
@@ -146,7 +148,7 @@ def test_an_expensive_scene_is_refused_before_planning(lim):
 
 def test_make_plan_over_the_time_limit_is_refused_but_cached_scenes_still_answer(lim):
     node, rec = lim
-    node._time_model.rates['field'] *= 1000     # the machine became 1000x slower at computing fields
+    node._budget.model.rates['field'] *= 1000     # the machine became 1000x slower at computing fields
     req = GetPlan.Request(start=conv.xy_to_pose_stamped(-1.0, -1.0, 'map'),
                           goal=conv.xy_to_pose_stamped(1.0, -1.0, 'map'))    # a goal never planned to: cold
     before, after, diag, resp, dt = send(node, rec, on_make_plan, req, GetPlan.Response())

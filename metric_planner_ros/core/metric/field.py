@@ -14,6 +14,7 @@ Two implementations of the metric exist, and only two:
 from __future__ import annotations
 
 import copy
+import os
 
 import numpy as np
 import torch
@@ -29,6 +30,8 @@ FIELD_CUTOFF = 1e-9   # lattice field: kernel terms provably below this on a who
 EXACT_CUTOFF = 1e-15  # exact (float64) path costs: the same, far below float64 rounding of H
 TILE = 16             # lattice tile side for the compiled Composer (finer cut-off, no per-call overhead)
 BACKENDS = ("auto", "jit", "torch", "numpy")   # "numpy": the pre-0.2 name of the reference path = "torch"
+# METRIC_PLANNER_JIT=0 in the environment: "auto" means the torch reference (the kernels of plan/ stay compiled)
+AUTO_IS_TORCH = os.environ.get("METRIC_PLANNER_JIT", "1").strip().lower() in ("0", "false", "no", "off")
 
 
 def is_stock_metricnet(model) -> bool:
@@ -63,7 +66,7 @@ class MetricField:
     @property
     def compiled(self) -> bool:
         """True when the compiled kernels compute this model's field (else the torch reference does)."""
-        return self._router is not None and self.backend in ("auto", "jit")
+        return self._router is not None and (self.backend == "jit" or (self.backend == "auto" and not AUTO_IS_TORCH))
 
     @property
     def h_max(self) -> float:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compile import njit
+from ..compile import njit, njit_inline
 from .lattice import Lattice
 
 
@@ -57,20 +57,15 @@ def _pop_root(heap, pos, dist, size):
     v = heap[size]
     dv = dist[v]
     i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
+    c = 1
+    while c < size:
         if c + 1 < size and dist[heap[c + 1]] < dist[heap[c]]:
             c += 1
-        if dist[heap[c]] < dv:
-            heap[i] = heap[c]
-            pos[heap[i]] = i
-            i = c
-        else:
+        if not dist[heap[c]] < dv:
             break
-    heap[i] = v
-    pos[v] = i
+        i = _move(heap, pos, c, i)
+        c = 2 * i + 1
+    _move_item(heap, pos, v, i)
     return size
 
 
@@ -81,17 +76,23 @@ def _push_or_decrease(heap, pos, dist, v, nd, size):
     if i < 0:
         i = size
         size += 1
-    while i > 0:
-        par = (i - 1) // 2
-        if dist[heap[par]] > nd:
-            heap[i] = heap[par]
-            pos[heap[i]] = i
-            i = par
-        else:
-            break
+    while i > 0 and dist[heap[(i - 1) // 2]] > nd:
+        i = _move(heap, pos, (i - 1) // 2, i)
+    _move_item(heap, pos, v, i)
+    return size
+
+
+@njit_inline
+def _move(heap, pos, src, dst):
+    """heap[dst] = heap[src] (its position updated); returns src, the slot now free."""
+    _move_item(heap, pos, heap[src], dst)
+    return src
+
+
+@njit_inline
+def _move_item(heap, pos, v, i):
     heap[i] = v
     pos[v] = i
-    return size
 
 
 @njit

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# Fresh-machine entry point (see README):
-#   bash .ci/dev node [ROS ARGS...]   set up .venv, then run the node on the default scene
-#   bash .ci/dev test [PYTEST ARGS...] set up .venv, then run every test (core and ROS)
-#   bash .ci/dev setup                 only set up .venv
+# The package's one entry script (see README):
+#   bash run.sh node [ROS ARGS...]    set up .venv, then run the node on the default scene
+#   bash run.sh test [PYTEST ARGS...] set up .venv, then run every test (core and ROS)
+#   bash run.sh setup                 only set up .venv
 #
 # Set-up is idempotent: .venv is created with Python 3.11 if absent, then
 #   pip install -r requirements.txt          (torch==2.13.0, numpy, scipy, ...)
@@ -15,13 +15,13 @@
 # --system-site-packages. Override the interpreter with PYTHON=/path/to/python.
 set -euo pipefail
 
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$ROOT"
 VENV="$ROOT/.venv"
 CMD="${1:-test}"
 [ $# -gt 0 ] && shift
 
-die() { echo "dev: $*" >&2; exit 1; }
+die() { echo "run.sh: $*" >&2; exit 1; }
 
 if [ -n "${ROS_DISTRO:-}" ]; then
     MODE="system-ros-$ROS_DISTRO"
@@ -39,16 +39,16 @@ setup() {
     if [ -x "$VENV/bin/python" ]; then
         have="$("$VENV/bin/python" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null || echo none)"
         if [ "$have" != "$WANT_VERSION" ] || [ "$(cat "$VENV/.dev-mode" 2>/dev/null)" != "$MODE" ]; then
-            echo "dev: recreating .venv (python $have -> $WANT_VERSION, mode $MODE)" >&2
+            echo "run.sh: recreating .venv (python $have -> $WANT_VERSION, mode $MODE)" >&2
             rm -rf "$VENV"
         fi
     fi
     if [ ! -x "$VENV/bin/python" ]; then
-        echo "dev: creating .venv with $PYTHON ($WANT_VERSION, $MODE)" >&2
+        echo "run.sh: creating .venv with $PYTHON ($WANT_VERSION, $MODE)" >&2
         "$PYTHON" -m venv ${VENV_FLAGS[@]+"${VENV_FLAGS[@]}"} "$VENV"
         echo "$MODE" > "$VENV/.dev-mode"
     fi
-    local inputs=(requirements.txt setup.py setup.cfg package.xml .ci/dev)
+    local inputs=(requirements.txt setup.py setup.cfg package.xml run.sh)
     [ "$MODE" = ros-wheels ] && inputs+=(requirements-ros.txt)
     local stamp
     stamp="$( (echo "$MODE"; cat "${inputs[@]}") | sha256sum | cut -d' ' -f1)"
@@ -61,7 +61,7 @@ setup() {
     if [ "$MODE" = ros-wheels ]; then
         "${pip[@]}" -r requirements-ros.txt
     else
-        echo "dev: ROS_DISTRO=$ROS_DISTRO is sourced; using the system rclpy (requirements-ros.txt skipped)" >&2
+        echo "run.sh: ROS_DISTRO=$ROS_DISTRO is sourced; using the system rclpy (requirements-ros.txt skipped)" >&2
     fi
     "${pip[@]}" --no-deps -e .
     # setup.cfg puts the console scripts where `ros2 run` looks (lib/metric_planner_ros/);
@@ -87,7 +87,7 @@ case "$CMD" in
         # An isolated DDS domain per run (1..101) and discovery on this host only.
         export ROS_DOMAIN_ID=$(( $$ % 101 + 1 ))
         export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-        echo "dev: running tests (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, localhost discovery)" >&2
+        echo "run.sh: running tests (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, localhost discovery)" >&2
         exec "$VENV/bin/python" -m pytest test -q "$@"
         ;;
     *)

@@ -1,0 +1,82 @@
+"""The node never dies: refused input as a failed result, callbacks that cannot raise, an executor that keeps spinning."""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Path as PathMsg
+from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+
+
+@dataclass
+class Rejected:
+    """A failed plan for input the node refused before it reached the planner.
+
+    Duck-types the fields of the core's PlanResult that the node reports.
+    """
+
+    reason: str
+    message: str
+    success: bool = False
+    collision_free: bool = False
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    cost: float = math.inf
+    cost_grid: float = math.inf
+    length: float = 0.0
+    clearance: float = math.nan
+    timings: dict = field(default_factory=lambda: {'total': 0.0})
+    start: np.ndarray | None = None
+    goal: np.ndarray | None = None
+
+
+def never_raises(method):
+    """Callbacks log unexpected exceptions instead of propagating them into the executor.
+
+    A failed ``~/make_plan`` still answers (an empty plan in the global frame); a failed parameter
+    callback refuses the change with the exception as its reason. The undecorated callback stays
+    reachable as ``__wrapped__`` (the reliability tests call it, so an error the net would hide still
+    fails them).
+    """
+    @functools.wraps(method)
+    def wrapper(self, *args):
+        try:
+            return method(self, *args)
+        except Exception as e:  # noqa: BLE001 - the node must keep serving
+            text = f'{method.__name__}: unexpected {type(e).__name__}: {e}'.replace('\n', ' ')
+            try:
+                self.get_logger().error(text)
+            except Exception:  # noqa: BLE001 - logging itself failed (shutdown); stay silent
+                pass
+            for a in args:
+                if isinstance(a, GetPlan.Response):
+                    try:
+                        a.plan = PathMsg()
+                        a.plan.header.frame_id = self._cfg['global_frame']
+                    except Exception:  # noqa: BLE001
+                        pass
+                    return a
+            if method.__name__ == '_on_set_parameters':
+                return SetParametersResult(successful=False, reason=text)
+            return None
+    return wrapper
+
+
+def spin_resilient(executor, node) -> None:
+    """Spin until shutdown; an exception that escapes the executor is logged and spinning goes on.
+
+    The node's callbacks catch their own errors; this is the second line (e.g. rclpy failing to
+    send a response to a client that vanished).
+    """
+    while rclpy.ok():
+        try:
+            executor.spin()
+            return
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception as e:  # noqa: BLE001 - keep serving
+            node.get_logger().error(f'executor: {type(e).__name__}: {e}; still spinning')
