@@ -178,7 +178,7 @@ def test_cutoff_stays_within_its_stated_bound(cutoff):
     gx, gy = np.meshgrid(xs, xs)
     pts = np.stack([gx.ravel(), gy.ravel()], -1)
     exact = compose_rows(tab, pts, np.float64)
-    perm, ranges = lattice_tiles(m, 16)
+    perm, ranges = lattice_tiles(m, m, 16)
     assert np.array_equal(np.sort(perm), np.arange(m * m)) and ranges[-1][1] == m * m
     cut = np.empty_like(exact)
     cut[:, perm] = compose_rows(tab, pts[perm], np.float64, ranges=ranges, cutoff=cutoff)
@@ -271,16 +271,16 @@ def test_compiled_and_torch_planners_plan_alike(planners):
 
 
 # ---------------------------------------------------------------------------- graph kernels
-LAT = Lattice((-1.0, 1.0, -1.0, 1.0), 26, OFFSETS_16)
+LAT = Lattice((-1.0, 1.5, -1.0, 1.0), 31, 25, OFFSETS_16)     # non-square, hx != hy
 
 
 def edges(lat):
     """Every directed edge of the lattice as (node, offset, target) index arrays."""
-    u, k = np.meshgrid(np.arange(lat.n * lat.n), np.arange(len(lat.offsets)), indexing="ij")
+    u, k = np.meshgrid(np.arange(lat.size), np.arange(len(lat.offsets)), indexing="ij")
     u, k = u.ravel(), k.ravel()
-    i, j = u // lat.n + lat.di[k], u % lat.n + lat.dj[k]
-    ok = (i >= 0) & (i < lat.n) & (j >= 0) & (j < lat.n)
-    return u[ok], k[ok], (i * lat.n + j)[ok]
+    i, j = u // lat.nx + lat.di[k], u % lat.nx + lat.dj[k]
+    ok = (i >= 0) & (i < lat.ny) & (j >= 0) & (j < lat.nx)
+    return u[ok], k[ok], (i * lat.nx + j)[ok]
 
 
 def test_guard_removes_exactly_the_edges_within_the_margin_of_a_disc():
@@ -298,14 +298,14 @@ def test_guard_removes_exactly_the_edges_within_the_margin_of_a_disc():
 
 def test_edge_costs_are_simpsons_rule_under_torch_expsym():
     rng = np.random.default_rng(4)
-    h = torch.as_tensor(rng.normal(size=(LAT.m * LAT.m, 3)) * 0.5)
+    h = torch.as_tensor(rng.normal(size=(LAT.mx * LAT.my, 3)) * 0.5)
     g = expsym(h)
     gxx, gxy, gyy = (g[:, 0, 0].numpy(), g[:, 0, 1].numpy(), g[:, 1, 1].numpy())
     removed = collision.guarded_edges(LAT, np.array([[0.2, -0.3, 0.25]]), 0.002)   # both directions of each edge
     cost = graph.edge_costs(LAT, gxx, gxy, gyy, removed)
     u, k, v = edges(LAT)
-    half = lambda node: 2 * (node // LAT.n) * LAT.m + 2 * (node % LAT.n)
-    mid = (half(u) + half(v)) // 2
+    half = lambda node: 2 * (node // LAT.nx) * LAT.mx + 2 * (node % LAT.nx)
+    mid = (half(u) + half(v)) // 2          # the midpoint's half-lattice index
     d = torch.as_tensor(np.stack([LAT.dj[k] * LAT.hx, LAT.di[k] * LAT.hy], -1))
     f = lambda idx: torch.sqrt(torch.einsum("ei,eij,ej->e", d, g[idx], d)).numpy()
     ref = (f(half(u)) + 4 * f(mid) + f(half(v))) / 6
@@ -318,13 +318,13 @@ def test_edge_costs_are_simpsons_rule_under_torch_expsym():
 
 def test_dijkstra_equals_scipy_and_its_tree_is_shortest():
     rng = np.random.default_rng(6)
-    g = expsym(torch.as_tensor(rng.normal(size=(LAT.m * LAT.m, 3)) * 0.8))
+    g = expsym(torch.as_tensor(rng.normal(size=(LAT.mx * LAT.my, 3)) * 0.8))
     discs = np.array([[0.1, 0.0, 0.3], [-0.5, 0.5, 0.2]])
     cost = graph.edge_costs(LAT, g[:, 0, 0].numpy(), g[:, 0, 1].numpy(), g[:, 1, 1].numpy(),
                             collision.guarded_edges(LAT, discs, 0.002))
     u, k, v = edges(LAT)
     fin = np.isfinite(cost[u, k])
-    N = LAT.n * LAT.n
+    N = LAT.size
     csr = csr_matrix((cost[u, k][fin], (u[fin], v[fin])), shape=(N, N))
     for src in (0, LAT.node_of((0.9, -0.9)), LAT.node_of((0.1, 0.0))):   # the last one: inside a disc, isolated
         d0 = dijkstra(csr, directed=True, indices=src)
@@ -335,7 +335,7 @@ def test_dijkstra_equals_scipy_and_its_tree_is_shortest():
         assert np.all(p1[~reach] == -9999) and p1[src] == -9999
         for node in np.flatnonzero(reach)[::37]:
             chain = search.node_chain(p1, node, src)
-            steps = [cost[a][np.flatnonzero(a + LAT.di * LAT.n + LAT.dj == b)[0]] for a, b in zip(chain[:-1], chain[1:])]
+            steps = [cost[a][np.flatnonzero(a + LAT.di * LAT.nx + LAT.dj == b)[0]] for a, b in zip(chain[:-1], chain[1:])]
             assert abs(sum(steps) - d1[node]) <= 1e-9 * max(d1[node], 1.0)
 
 
@@ -360,7 +360,7 @@ def test_entry_node_is_the_nearest_node_reachable_past_the_guard():
 # ---------------------------------------------------------------------------- smoother
 def _objective_case():
     rng = np.random.default_rng(0)
-    lat = Lattice((-1.5, 1.5, -1.5, 1.5), 21, OFFSETS_16)
+    lat = Lattice((-1.5, 2.0, -1.5, 1.5), 25, 21, OFFSETS_16)
     gx, gy = lat.half_points.T
     H = np.stack([0.4 * np.sin(2 * gx), 0.3 * np.cos(3 * gy), 0.5 * gx * gy], -1)
     H += 0.05 * rng.normal(size=H.shape)

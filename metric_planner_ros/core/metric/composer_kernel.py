@@ -200,15 +200,18 @@ def compose_rows(tab: SceneTables, points, dtype=np.float64, ranges=None, cutoff
     return out
 
 
-def lattice_tiles(m: int, tile: int = 16):
-    """Square tiles of an m x m row-major lattice: (permutation to tile order, [(start, end)] per tile)."""
-    nt = -(-m // tile)
-    side = -(-m // nt)
-    idx = np.arange(m * m).reshape(m, m)
+def lattice_tiles(mx: int, my: int, tile: int = 16):
+    """Square tiles of a row-major lattice of my rows and mx columns: (permutation to tile order,
+    [(start, end)] per tile)."""
+    sides = []
+    for m in (mx, my):
+        nt = -(-m // tile)
+        sides.append(-(-m // nt))
+    idx = np.arange(mx * my).reshape(my, mx)
     perm, ranges, a = [], [], 0
-    for i in range(0, m, side):
-        for j in range(0, m, side):
-            t = idx[i:i + side, j:j + side].ravel()
+    for i in range(0, my, sides[1]):
+        for j in range(0, mx, sides[0]):
+            t = idx[i:i + sides[1], j:j + sides[0]].ravel()
             perm.append(t)
             ranges.append((a, a + len(t)))
             a += len(t)

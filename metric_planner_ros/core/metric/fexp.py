@@ -18,7 +18,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, overload
 
-from ..compile import FASTMATH, njit_fast, njit_inline_fast
+from ..compile import FASTMATH, njit_fast
 
 
 @intrinsic
@@ -49,27 +49,20 @@ _LOG2E, _LN2HI, _LN2LO = 1.4426950408889634, 0.6931471803691238, 1.9082149292705
 _C64 = tuple(1.0 / math.factorial(i) for i in range(13))
 
 
-@njit_inline_fast
-def _horner(c, f):
-    """c[0] + c[1] f + ... + c[-1] f^(n-1), by Horner's rule (the loop unrolls: a constant trip count)."""
-    p = c[len(c) - 1]
-    for i in range(len(c) - 2, -1, -1):
-        p = p * f + c[i]
-    return p
-
-
 @overload(fexp, jit_options={"fastmath": FASTMATH})
 def _fexp_impl(x):
     if x == types.float32:
-        c = _C32
+        c0, c1, c2, c3, c4, c5, c6, c7 = _C32
 
         def impl32(x):
             # every step in float32 (an int or float64 intermediate would halve the SIMD width)
             xc = min(max(x, _LO32), _HI32)
             n = np.floor(xc * _LOG2E32 + _HALF32)
             f = (xc - n * _LN2HI32) - n * _LN2LO32
+            # Horner's rule written out (a loop compiles to other bits under fast-math)
+            p = c0 + f * (c1 + f * (c2 + f * (c3 + f * (c4 + f * (c5 + f * (c6 + f * c7))))))
             scale = _bits_to_float(np.int32((np.int32(n) + 127) << 23))
-            return _ZERO32 if x < _LO32 else _horner(c, f) * scale
+            return _ZERO32 if x < _LO32 else p * scale
         return impl32
     if x == types.float64:
         c = _C64
@@ -78,8 +71,10 @@ def _fexp_impl(x):
             xc = min(max(x, -708.0), 709.0)
             n = np.floor(xc * _LOG2E + 0.5)
             f = (xc - n * _LN2HI) - n * _LN2LO
+            p = c[0] + f * (c[1] + f * (c[2] + f * (c[3] + f * (c[4] + f * (c[5] + f * (c[6] + f * (
+                c[7] + f * (c[8] + f * (c[9] + f * (c[10] + f * (c[11] + f * c[12])))))))))))
             scale = _bits_to_float((np.int64(n) + 1023) << 52)
-            return 0.0 if x < -708.0 else _horner(c, f) * scale
+            return 0.0 if x < -708.0 else p * scale
         return impl64
     return None
 

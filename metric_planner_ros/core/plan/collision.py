@@ -16,53 +16,53 @@ from .lattice import Lattice
 
 
 @njit
-def _guard_mask(n, xmin, ymin, hx, hy, max_edge, dj, di, mirror, positive, discs, margin):
-    """(n*n, D) True where the edge's exact segment-to-disc clearance is <= margin, both directions of each
+def _guard_mask(nx, ny, xmin, ymin, hx, hy, max_edge, dj, di, mirror, positive, discs, margin):
+    """(ny*nx, D) True where the edge's exact segment-to-disc clearance is <= margin, both directions of each
     undirected edge (tested once, from its positive end); only nodes within reach of a disc are visited."""
     D = dj.shape[0]
-    bad = np.zeros((n * n, D), dtype=np.bool_)
+    bad = np.zeros((nx * ny, D), dtype=np.bool_)
     for q in range(discs.shape[0]):
         x, y, r = discs[q, 0], discs[q, 1], discs[q, 2]
         reach = r + max_edge + margin
         j0 = max(0, int(math.floor((x - reach - xmin) / hx)))
-        j1 = min(n - 1, int(math.ceil((x + reach - xmin) / hx)))
+        j1 = min(nx - 1, int(math.ceil((x + reach - xmin) / hx)))
         i0 = max(0, int(math.floor((y - reach - ymin) / hy)))
-        i1 = min(n - 1, int(math.ceil((y + reach - ymin) / hy)))
+        i1 = min(ny - 1, int(math.ceil((y + reach - ymin) / hy)))
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
                 ax, ay = xmin + j * hx, ymin + i * hy
                 for k in positive:
                     ti, tj = i + di[k], j + dj[k]
-                    if ti < 0 or ti >= n or tj < 0 or tj >= n:
+                    if ti < 0 or ti >= ny or tj < 0 or tj >= nx:
                         continue
                     ex, ey = dj[k] * hx, di[k] * hy
                     t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
                     t = min(max(t, 0.0), 1.0)
                     px, py = x - (ax + t * ex), y - (ay + t * ey)
                     if math.sqrt(px * px + py * py) - r <= margin:
-                        bad[i * n + j, k] = True
-                        bad[ti * n + tj, mirror[k]] = True
+                        bad[i * nx + j, k] = True
+                        bad[ti * nx + tj, mirror[k]] = True
     return bad
 
 
 @njit
-def _entry_node(px, py, xmin, ymin, hx, hy, n, radius, discs, margin, guard):
+def _entry_node(px, py, xmin, ymin, hx, hy, nx, ny, radius, discs, margin, guard):
     """The nearest node within ``radius`` (box) whose straight segment from (px, py) has exact clearance
     > margin to every disc (when ``guard``); -1 if none."""
     j0 = max(0, int(math.floor((px - radius - xmin) / hx)))
-    j1 = min(n - 1, int(math.ceil((px + radius - xmin) / hx)))
+    j1 = min(nx - 1, int(math.ceil((px + radius - xmin) / hx)))
     i0 = max(0, int(math.floor((py - radius - ymin) / hy)))
-    i1 = min(n - 1, int(math.ceil((py + radius - ymin) / hy)))
+    i1 = min(ny - 1, int(math.ceil((py + radius - ymin) / hy)))
     best, best_d = -1, np.inf
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
-            nx, ny = xmin + j * hx, ymin + i * hy
-            dist = math.hypot(nx - px, ny - py)
+            qx, qy = xmin + j * hx, ymin + i * hy
+            dist = math.hypot(qx - px, qy - py)
             if dist >= best_d:
                 continue
             ok = True
             if guard:
-                ex, ey = nx - px, ny - py
+                ex, ey = qx - px, qy - py
                 den = ex * ex + ey * ey
                 for q in range(discs.shape[0]):
                     cx, cy, r = discs[q, 0], discs[q, 1], discs[q, 2]
@@ -72,7 +72,7 @@ def _entry_node(px, py, xmin, ymin, hx, hy, n, radius, discs, margin, guard):
                         ok = False
                         break
             if ok:
-                best, best_d = i * n + j, dist
+                best, best_d = i * nx + j, dist
     return best
 
 
@@ -81,21 +81,21 @@ def _discs(discs) -> np.ndarray:
 
 
 def guarded_edges(lat: Lattice, discs, margin: float) -> np.ndarray:
-    """(n*n, D) mask of the edges the guard removes (clearance <= margin to a disc)."""
+    """(nodes, D) mask of the edges the guard removes (clearance <= margin to a disc)."""
     xmin, _, ymin, _ = lat.bounds
-    return _guard_mask(lat.n, float(xmin), float(ymin), lat.hx, lat.hy, lat.max_edge, lat.dj, lat.di,
+    return _guard_mask(lat.nx, lat.ny, float(xmin), float(ymin), lat.hx, lat.hy, lat.max_edge, lat.dj, lat.di,
                        lat.mirror, lat.positive, _discs(discs), float(margin))
 
 
 def no_edges_removed(lat: Lattice) -> np.ndarray:
     """The mask of an unguarded graph."""
-    return np.zeros((lat.n * lat.n, len(lat.offsets)), dtype=bool)
+    return np.zeros((lat.size, len(lat.offsets)), dtype=bool)
 
 
 def entry_node(lat: Lattice, p, discs, margin: float, guard: bool) -> int | None:
     """The graph node a point joins: the nearest within ``lat.entry_radius()`` reachable by a straight
     segment that passes the guard (any nearest node without the guard); None if there is none."""
     xmin, _, ymin, _ = lat.bounds
-    node = _entry_node(float(p[0]), float(p[1]), float(xmin), float(ymin), lat.hx, lat.hy, lat.n,
+    node = _entry_node(float(p[0]), float(p[1]), float(xmin), float(ymin), lat.hx, lat.hy, lat.nx, lat.ny,
                        lat.entry_radius(), _discs(discs), float(margin), bool(guard))
     return None if node < 0 else int(node)

@@ -18,16 +18,17 @@ OFFSETS_16 = OFFSETS_8 + [(1, 2), (2, 1), (-1, 2), (-2, 1), (1, -2), (2, -1), (-
 
 
 class Lattice:
-    """Nodes (n*n, 2) row-major in (y, x), the half lattice (m*m, 2), and the offset tables of the kernels."""
+    """Nodes (ny*nx, 2) row-major in (y, x), the half lattice (my*mx, 2), and the offset tables of the kernels."""
 
-    def __init__(self, bounds, n: int, offsets):
+    def __init__(self, bounds, nx: int, ny: int, offsets):
         xmin, xmax, ymin, ymax = bounds
-        self.bounds, self.n = tuple(bounds), n
-        self.hx, self.hy = (xmax - xmin) / (n - 1), (ymax - ymin) / (n - 1)
-        self.m = 2 * n - 1
-        hx, hy = np.meshgrid(np.linspace(xmin, xmax, self.m), np.linspace(ymin, ymax, self.m), indexing="xy")
+        self.bounds, self.nx, self.ny = tuple(bounds), int(nx), int(ny)
+        self.size = self.nx * self.ny
+        self.hx, self.hy = (xmax - xmin) / (self.nx - 1), (ymax - ymin) / (self.ny - 1)
+        self.mx, self.my = 2 * self.nx - 1, 2 * self.ny - 1
+        hx, hy = np.meshgrid(np.linspace(xmin, xmax, self.mx), np.linspace(ymin, ymax, self.my), indexing="xy")
         self.half_points = np.stack([hx.ravel(), hy.ravel()], -1)
-        ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")  # i: row (y), j: col (x)
+        ii, jj = np.meshgrid(np.arange(self.ny), np.arange(self.nx), indexing="ij")  # i: row (y), j: col (x)
         self.nodes = np.stack([xmin + jj.ravel() * self.hx, ymin + ii.ravel() * self.hy], -1)
         self.offsets = [tuple(int(v) for v in o) for o in offsets]   # (dj, di)
         off = np.array(self.offsets)
@@ -43,40 +44,38 @@ class Lattice:
         order), cached."""
         key = (half, side)
         if key not in self._tiles:
-            perm, ranges = lattice_tiles(self.m if half else self.n, side)
+            perm, ranges = lattice_tiles(self.mx if half else self.nx, self.my if half else self.ny, side)
             pts = (self.half_points if half else self.nodes)[perm]
             self._tiles[key] = (perm, ranges, pts)
         return self._tiles[key]
 
     def node_to_half(self, h: np.ndarray) -> np.ndarray:
-        """Node-lattice field (n*n, C) -> half lattice (m*m, C): midpoints get the mean of their nodes
+        """Node-lattice field (ny*nx, C) -> half lattice (my*mx, C): midpoints get the mean of their nodes
         (log-Euclidean interpolation when h is H)."""
-        n, m = self.n, self.m
-        hn = h.reshape(n, n, -1)
-        out = np.empty((m, m, hn.shape[-1]), dtype=h.dtype)
+        hn = h.reshape(self.ny, self.nx, -1)
+        out = np.empty((self.my, self.mx, hn.shape[-1]), dtype=h.dtype)
         out[0::2, 0::2] = hn
         out[0::2, 1::2] = 0.5 * (hn[:, :-1] + hn[:, 1:])
         out[1::2, 0::2] = 0.5 * (hn[:-1] + hn[1:])
         out[1::2, 1::2] = 0.25 * (hn[:-1, :-1] + hn[:-1, 1:] + hn[1:, :-1] + hn[1:, 1:])
-        return out.reshape(m * m, -1)
+        return out.reshape(self.my * self.mx, -1)
 
     def node_of(self, p) -> int:
         """The node nearest to point p (clamped to the lattice)."""
         xmin, _, ymin, _ = self.bounds
-        j = int(np.clip(round((p[0] - xmin) / self.hx), 0, self.n - 1))
-        i = int(np.clip(round((p[1] - ymin) / self.hy), 0, self.n - 1))
-        return i * self.n + j
+        j = int(np.clip(round((p[0] - xmin) / self.hx), 0, self.nx - 1))
+        i = int(np.clip(round((p[1] - ymin) / self.hy), 0, self.ny - 1))
+        return i * self.nx + j
 
     def interpolate(self, field: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """Bilinear interpolation of a half-lattice field (m*m, C) at points q (P,2); differentiable in q
+        """Bilinear interpolation of a half-lattice field (my*mx, C) at points q (P,2); differentiable in q
         (the torch reference of the smoother's field lookup)."""
         xmin, xmax, ymin, ymax = self.bounds
-        top = self.m - 1 - 1e-9
-        fx = ((q[:, 0] - xmin) / (xmax - xmin) * (self.m - 1)).clamp(0, top)
-        fy = ((q[:, 1] - ymin) / (ymax - ymin) * (self.m - 1)).clamp(0, top)
+        fx = ((q[:, 0] - xmin) / (xmax - xmin) * (self.mx - 1)).clamp(0, self.mx - 1 - 1e-9)
+        fy = ((q[:, 1] - ymin) / (ymax - ymin) * (self.my - 1)).clamp(0, self.my - 1 - 1e-9)
         j0, i0 = fx.floor().long(), fy.floor().long()
         tx, ty = (fx - j0)[:, None], (fy - i0)[:, None]
-        f = lambda i, j: field[i * self.m + j]
+        f = lambda i, j: field[i * self.mx + j]
         return ((1 - ty) * ((1 - tx) * f(i0, j0) + tx * f(i0, j0 + 1))
                 + ty * ((1 - tx) * f(i0 + 1, j0) + tx * f(i0 + 1, j0 + 1)))
 
@@ -89,3 +88,8 @@ def graph_side(grid_size: int, search_stride: int) -> int:
     """Nodes per side of the search graph: grid_size, or every 2nd lattice node with search_stride=2."""
     return grid_size if search_stride == 1 else (grid_size + 2) // 2
 
+
+def graph_shape(bounds, spacing: float) -> tuple[int, int]:
+    """(nx, ny) graph nodes per axis for about ``spacing`` metres between nodes (at least 2 per axis)."""
+    xmin, xmax, ymin, ymax = bounds
+    return (max(2, int(round((xmax - xmin) / spacing)) + 1), max(2, int(round((ymax - ymin) / spacing)) + 1))

@@ -29,7 +29,7 @@ from ..world.geometry import inflate, polyline_clearance, polyline_length
 from ..world.scene import Scene, inside_bounds, occupied_by
 from .collision import entry_node, guarded_edges, no_edges_removed
 from .graph import edge_costs
-from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_side
+from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_shape, graph_side
 from .result import REASONS, PlanResult, failed
 from .search import node_chain, shortest_tree
 from .smoother import smooth
@@ -53,6 +53,12 @@ _OPTION_RULES = {   # option -> (check, what a valid value is)
     "field_resolution": (lambda v: v in ("node", "half"), "'node' or 'half'"),
     "search_stride": (lambda v: v in (1, 2) and not isinstance(v, bool), "1 or 2"),
     "backend": (lambda v: v in BACKENDS, "'auto', 'jit', 'torch' or 'numpy' (= 'torch')"),
+    "resolution": (lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                           and v > 0), "None or a lattice spacing in metres > 0"),
+    "disc_resolution": (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        and 0 <= v <= 100, "a number in [0, 100] (0: off)"),
+    "max_lattice_points": (lambda v: isinstance(v, int) and not isinstance(v, bool) and 121 <= v <= 10 ** 8,
+                           "an int in [121, 1e8]"),
 }
 
 
@@ -81,6 +87,9 @@ class MetricPlanner:
         self.field_resolution = "node"
         self.search_stride = 2        # search graph on every 2nd lattice node; edge midpoints on the lattice
         self.backend = "auto"
+        self.resolution = None        # lattice spacing (m); None: the longer side has grid_size lattice points
+        self.disc_resolution = 0.0    # > 0: the lattice spacing is at most (smallest radius) / disc_resolution
+        self.max_lattice_points = 2049 * 2049
         self.field = MetricField(self.model)
         self._lattices: dict[tuple, Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
@@ -160,17 +169,46 @@ class MetricPlanner:
         """Nodes per side of the search graph: grid_size, or every 2nd node of it with search_stride=2."""
         return graph_side(self.grid_size, self.search_stride)
 
-    def _lattice(self, bounds) -> Lattice:
-        key = (tuple(bounds), self.graph_size(), self.neighbourhood)
+    def lattice_shape(self, bounds, discs=()) -> tuple[int, int]:
+        """(nx, ny) search-graph nodes for these bounds and discs (the lattice has 2n - 1 points per axis
+        with search_stride 2, n with 1). Square maps get grid_size lattice points per side; the shorter side
+        of any map gets the longer side's spacing. ``resolution`` sets the lattice spacing in metres instead;
+        ``disc_resolution`` > 0 refines it to at most (smallest radius) / disc_resolution; a lattice over
+        ``max_lattice_points`` is coarsened to that size (an explicit ``resolution`` is refused instead)."""
+        xmin, xmax, ymin, ymax = (float(v) for v in bounds)
+        spans = (xmax - xmin, ymax - ymin)
+        stride = self.search_stride
+        if self.resolution is None:
+            n_long = self.graph_size()
+            spacing = max(spans) / (n_long - 1)
+        else:
+            spacing = float(self.resolution) * stride
+        radii = np.asarray(discs, float).reshape(-1, 3)[:, 2]
+        if self.disc_resolution > 0 and len(radii) and radii.min() > 0:
+            spacing = min(spacing, float(radii.min()) / self.disc_resolution * stride)
+        floor = math.sqrt(spans[0] * spans[1] / self.max_lattice_points) * stride
+        if spacing < floor:
+            if self.resolution is not None and spacing == float(self.resolution) * stride:
+                raise ValueError(f"resolution {self.resolution} m gives a lattice over max_lattice_points "
+                                 f"{self.max_lattice_points} on bounds {list(bounds)}")
+            spacing = floor
+        if self.resolution is None and spacing == max(spans) / (self.graph_size() - 1):
+            n = [self.graph_size() if s == max(spans) else max(2, int(round(s / spacing)) + 1) for s in spans]
+            return n[0], n[1]
+        return graph_shape(bounds, spacing)
+
+    def _lattice(self, bounds, discs=()) -> Lattice:
+        nx, ny = self.lattice_shape(bounds, discs)
+        key = (tuple(bounds), nx, ny, self.neighbourhood)
         if key not in self._lattices:
             if len(self._lattices) >= 4:
                 self._lattices.pop(next(iter(self._lattices)))
             offsets = OFFSETS_16 if self.neighbourhood == 16 else OFFSETS_8
-            self._lattices[key] = Lattice(tuple(bounds), self.graph_size(), offsets)
+            self._lattices[key] = Lattice(tuple(bounds), nx, ny, offsets)
         return self._lattices[key]
 
     def _prepare(self, scene: Scene, goal: np.ndarray, lat: Lattice) -> _Prepared:
-        key = (scene.key(), goal.tobytes(), self.grid_size, self.neighbourhood, self.guard, self.guard_margin,
+        key = (scene.key(), goal.tobytes(), lat.nx, lat.ny, self.neighbourhood, self.guard, self.guard_margin,
                self.robot_radius, self.field_resolution, self.search_stride, self.compiled)
         if key in self._cache:
             self._cache.move_to_end(key)
@@ -237,14 +275,17 @@ class MetricPlanner:
                             f"{goal_tolerance}", start, goal)
             goal = relaxed
 
-        lat = self._lattice(bounds)
+        try:
+            lat = self._lattice(bounds, scene.obstacles)
+        except ValueError as e:
+            return fail("INVALID_INPUT", str(e), start, goal)
         prep = self._prepare(scene, goal, lat)
         timings = {"field": prep.t_field, "graph": prep.t_graph}
         t0 = time.perf_counter()
         grid_path = self._search(lat, prep, start, goal, discs)
         timings["search"] = (time.perf_counter() - t0) * 1e3
         if grid_path is None:
-            return fail("NO_VALID_PATH", f"no path from start to goal on the {lat.n}x{lat.n} grid"
+            return fail("NO_VALID_PATH", f"no path from start to goal on the {lat.nx}x{lat.ny} grid"
                         f"{' with the geometric guard' if self.guard else ''}", start, goal, timings)
 
         t0 = time.perf_counter()

@@ -14,15 +14,15 @@ from .lattice import Lattice
 
 
 @njit
-def _dijkstra(cost, n, dj, di, source):
+def _dijkstra(cost, nx, dj, di, source):
     """Single-source shortest paths on a dense (node, offset) cost array (neighbour of u by offset k:
-    u + di[k] n + dj[k], present when cost[u, k] is finite): (dist, pred) like scipy's csgraph dijkstra
+    u + di[k] nx + dj[k], present when cost[u, k] is finite): (dist, pred) like scipy's csgraph dijkstra
     with return_predecessors (unreached: dist inf, pred -9999). Every node is in the heap at most
     once (decrease-key), so there are at most N pops."""
     N, D = cost.shape
     step = np.empty(D, dtype=np.int64)
     for k in range(D):
-        step[k] = di[k] * n + dj[k]
+        step[k] = di[k] * nx + dj[k]
     dist = np.full(N, np.inf)
     pred = np.full(N, -9999, dtype=np.int32)
     pos = np.full(N, -1, dtype=np.int32)          # index in the heap; -1 not queued, -2 settled
@@ -114,7 +114,7 @@ def _chain(pred, s, t):
 
 def shortest_tree(lat: Lattice, cost: np.ndarray, source: int):
     """(dist, pred) of Dijkstra from ``source`` on the dense cost array of ``lat``'s graph."""
-    return _dijkstra(cost, lat.n, lat.dj, lat.di, source)
+    return _dijkstra(cost, lat.nx, lat.dj, lat.di, source)
 
 
 def node_chain(pred: np.ndarray, s: int, t: int) -> np.ndarray:

@@ -55,14 +55,14 @@ def _bilinear(h, k, m, c, tx, ty, sc0, sc1):
 
 
 @njit
-def path_value_grad(p, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, grad):
+def path_value_grad(p, h, lo0, lo1, sc0, sc1, mx, my, cx, cy, rad, spring, penalty, grad):
     """J(p) of the module docstring, and dJ/dp written into grad (N,2) (``path_objective`` by hand)."""
     N = p.shape[0]
     for i in range(N):
         grad[i, 0] = 0.0
         grad[i, 1] = 0.0
     J = 0.0
-    top = m - 1 - 1e-9
+    topx, topy = mx - 1 - 1e-9, my - 1 - 1e-9
     for i in range(N - 1):
         sx, sy = p[i + 1, 0] - p[i, 0], p[i + 1, 1] - p[i, 1]
         dx, dy = 0.5 * sx, 0.5 * sy
@@ -71,14 +71,14 @@ def path_value_grad(p, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, g
         gdx, gdy = 0.0, 0.0
         for t, w0, w1 in ((0.25, 0.75, 0.25), (0.75, 0.25, 0.75)):
             qx, qy = p[i, 0] + t * sx, p[i, 1] + t * sy
-            fx = min(max((qx - lo0) * sc0, 0.0), top)
-            fy = min(max((qy - lo1) * sc1, 0.0), top)
+            fx = min(max((qx - lo0) * sc0, 0.0), topx)
+            fy = min(max((qy - lo1) * sc1, 0.0), topy)
             ix, iy = int(fx), int(fy)
             tx, ty = fx - ix, fy - iy
-            k = iy * m + ix
-            ha, hax, hay = _bilinear(h, k, m, 0, tx, ty, sc0, sc1)
-            hb, hbx, hby = _bilinear(h, k, m, 1, tx, ty, sc0, sc1)
-            hc, hcx, hcy = _bilinear(h, k, m, 2, tx, ty, sc0, sc1)
+            k = iy * mx + ix
+            ha, hax, hay = _bilinear(h, k, mx, 0, tx, ty, sc0, sc1)
+            hb, hbx, hby = _bilinear(h, k, mx, 1, tx, ty, sc0, sc1)
+            hc, hcx, hcy = _bilinear(h, k, mx, 2, tx, ty, sc0, sc1)
             mm, dl = 0.5 * (ha + hc), 0.5 * (ha - hc)
             ch, sc, dsc = _cosh_sinhc(dl * dl + hb * hb)
             e = math.exp(mm)
@@ -151,14 +151,14 @@ def _chain_solve(v, out):
 
 
 @njit
-def _objective(x, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, p, gfull, g):
+def _objective(x, a, b, h, lo0, lo1, sc0, sc1, mx, my, cx, cy, rad, spring, penalty, p, gfull, g):
     N = p.shape[0]
     p[0, 0], p[0, 1] = a[0], a[1]
     p[N - 1, 0], p[N - 1, 1] = b[0], b[1]
     for i in range(N - 2):
         p[i + 1, 0] = x[2 * i]
         p[i + 1, 1] = x[2 * i + 1]
-    J = path_value_grad(p, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, gfull)
+    J = path_value_grad(p, h, lo0, lo1, sc0, sc1, mx, my, cx, cy, rad, spring, penalty, gfull)
     for i in range(N - 2):
         g[2 * i] = gfull[i + 1, 0]
         g[2 * i + 1] = gfull[i + 1, 1]
@@ -166,7 +166,7 @@ def _objective(x, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, 
 
 
 @njit
-def refine_lbfgs(x0, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, max_iter, memory,
+def refine_lbfgs(x0, a, b, h, lo0, lo1, sc0, sc1, mx, my, cx, cy, rad, spring, penalty, max_iter, memory,
                  gtol, ftol):
     """L-BFGS on ``_objective``: two-loop recursion, H0 = gamma L^-1 (the chain Laplacian), Armijo backtracking
     from the unit step by 0.3, restart from steepest descent on a non-descent step. Returns (x, f, evaluations)."""
@@ -177,7 +177,7 @@ def refine_lbfgs(x0, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalt
     gfull = np.empty((N, 2))
     x = x0.copy()
     g = np.empty(n)
-    f = _objective(x, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, p, gfull, g)
+    f = _objective(x, a, b, h, lo0, lo1, sc0, sc1, mx, my, cx, cy, rad, spring, penalty, p, gfull, g)
     nfev = 1
     S = np.zeros((memory, n))
     Y = np.zeros((memory, n))
@@ -218,7 +218,7 @@ def refine_lbfgs(x0, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalt
         while True:
             for i in range(n):
                 xn[i] = x[i] + t * d[i]
-            fn = _objective(xn, a, b, h, lo0, lo1, sc0, sc1, m, cx, cy, rad, spring, penalty, p, gfull, gn)
+            fn = _objective(xn, a, b, h, lo0, lo1, sc0, sc1, mx, my, cx, cy, rad, spring, penalty, p, gfull, gn)
             nfev += 1
             if (math.isfinite(fn) and fn <= f + 1e-4 * t * gd) or nfev >= max_eval:
                 break
@@ -264,17 +264,17 @@ def path_objective(lat: Lattice, h_half: torch.Tensor, p: torch.Tensor, centres:
 
 def _kernel_args(lat: Lattice, h_half: np.ndarray):
     xmin, xmax, ymin, ymax = lat.bounds
-    m = lat.m
-    h = np.ascontiguousarray(h_half, dtype=np.float64).reshape(m * m, 3)
-    return h, float(xmin), float(ymin), (m - 1) / (xmax - xmin), (m - 1) / (ymax - ymin), m
+    mx, my = lat.mx, lat.my
+    h = np.ascontiguousarray(h_half, dtype=np.float64).reshape(mx * my, 3)
+    return h, float(xmin), float(ymin), (mx - 1) / (xmax - xmin), (my - 1) / (ymax - ymin), mx, my
 
 
 def value_grad(lat: Lattice, h_half: np.ndarray, p: np.ndarray, centres: np.ndarray, radii: np.ndarray):
     """(J, dJ/dp (N,2)) of the compiled objective for the polyline p (N,2)."""
-    h, lo0, lo1, sc0, sc1, m = _kernel_args(lat, h_half)
+    h, lo0, lo1, sc0, sc1, mx, my = _kernel_args(lat, h_half)
     grad = np.empty_like(p, dtype=np.float64)
     c = np.asarray(centres, float).reshape(-1, 2)
-    J = path_value_grad(np.ascontiguousarray(p, dtype=np.float64), h, lo0, lo1, sc0, sc1, m,
+    J = path_value_grad(np.ascontiguousarray(p, dtype=np.float64), h, lo0, lo1, sc0, sc1, mx, my,
                         np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]),
                         np.ascontiguousarray(radii, dtype=np.float64), SPRING, PENALTY, grad)
     return J, grad
@@ -297,8 +297,8 @@ def smooth(lat: Lattice, h_half: np.ndarray, path: np.ndarray, discs: np.ndarray
     x0 = np.ascontiguousarray(init[1:-1], dtype=np.float64).ravel()
     if x0.size == 0:
         return init.copy()
-    h, lo0, lo1, sc0, sc1, m = _kernel_args(lat, h_half)
-    x, _, _ = refine_lbfgs(x0, init[0].copy(), init[-1].copy(), h, lo0, lo1, sc0, sc1, m,
+    h, lo0, lo1, sc0, sc1, mx, my = _kernel_args(lat, h_half)
+    x, _, _ = refine_lbfgs(x0, init[0].copy(), init[-1].copy(), h, lo0, lo1, sc0, sc1, mx, my,
                            np.ascontiguousarray(discs[:, 0]), np.ascontiguousarray(discs[:, 1]),
                            np.ascontiguousarray(radii, dtype=np.float64), SPRING, PENALTY, iters, MEMORY, GTOL, FTOL)
     out = np.concatenate([init[:1], x.reshape(-1, 2), init[-1:]])
