@@ -29,7 +29,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ..world.exact import shortest_path
-from ..world.geometry import polyline_clearance, segments_clearance
+from ..world.geometry import polyline_clearance, segment_point_distance, segments_clearance
 from ..world.scene import Scene
 
 MODES = ("guarded", "metric")
@@ -41,6 +41,26 @@ def straight_penetrates(scene: Scene) -> bool:
     if len(scene.obstacles) == 0:
         return False
     return bool(segments_clearance(scene.start[None], scene.goal[None], scene.obstacles)[0] < 0)
+
+
+DEEP_CROSSING = 0.02   # straight_depth above this: the straight segment crosses a disc "deeply"
+
+
+def straight_depth(scene) -> float:
+    """How deep the straight start-goal segment enters a disc: max over discs of (r - d) / r, else 0.
+
+    d is the distance from the disc centre to the segment; 1 means through a centre.  Accepts a
+    :class:`Scene` or a scene dict.
+    """
+    if isinstance(scene, dict):
+        start, goal = np.asarray(scene["start"], float), np.asarray(scene["goal"], float)
+        discs = np.asarray(scene["obstacles"] or [], float).reshape(-1, 3)
+    else:
+        start, goal, discs = scene.start, scene.goal, scene.obstacles
+    if len(discs) == 0:
+        return 0.0
+    d = segment_point_distance(start[None], goal[None], discs[:, :2])
+    return max(0.0, float(np.max((discs[:, 2] - d) / discs[:, 2])))
 
 
 def negative_paths(scene: Scene) -> list[tuple[str, np.ndarray]]:
@@ -117,6 +137,7 @@ def evaluate_scene(planner, scene: Scene, mode: str = "guarded", with_path: bool
         "separation": _num(neg / pos) if (neg is not None and pos is not None and pos > 0) else None,
         "neg_paths": {k: _num(v) for k, v in negs.items()},
         "straight_penetrates": straight_penetrates(scene),
+        "straight_depth": round(straight_depth(scene), 6), "empty": len(scene.obstacles) == 0,
         "length": _num(length), "exact_length": _num(ref),
         "length_ratio": _num(length / ref) if (length is not None and feasible and ref > 0) else None,
         "clearance": _num(clearance) if clearance is not None and math.isfinite(clearance) else
@@ -139,6 +160,12 @@ def _median(xs):
     return statistics.median(xs) if xs else None
 
 
+def _quantile(xs, q: float):
+    """Linear-interpolation quantile (numpy's default) of the non-None values, None when there are none."""
+    xs = [x for x in xs if x is not None]
+    return float(np.quantile(xs, q)) if xs else None
+
+
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Suite summary: success over feasible scenes (always with the length ratio beside it)."""
     feas = [r for r in rows if r["feasible"]]
@@ -149,6 +176,8 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     cross = [r for r in feas if r["straight_penetrates"]]
     cross_sep = [r["separation"] for r in cross if r["separation"] is not None]
     pos = [r["pos_cost"] for r in ok if r["pos_cost"] is not None]
+    deep = [r for r in feas if (r.get("straight_depth") or 0.0) > DEEP_CROSSING]   # rows before the key: 0
+    deep_sep = [r["separation"] for r in deep if r["separation"] is not None]
     return {
         "scenes": len(rows), "feasible": len(feas), "infeasible": len(rows) - len(feas),
         "success": len(ok), "success_rate": (len(ok) / len(feas)) if feas else None,
@@ -163,6 +192,11 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "crossing_sep_ge_1e3": sum(1 for s in cross_sep if s >= 1e3),
         "min_crossing_separation": min(cross_sep) if cross_sep else None,
         "median_time_ms": _median([r["time_ms"] for r in rows]),
+        "p90_length_ratio": _quantile(ratios, 0.9), "p10_clearance": _quantile(clear, 0.1),
+        "crossing_deep_scenes": len(deep),
+        "crossing_deep_sep_ge_1e3": sum(1 for s in deep_sep if s >= 1e3),
+        "min_crossing_deep_separation": min(deep_sep) if deep_sep else None,
+        "empty_scenes": sum(1 for r in rows if r.get("empty", r["obstacles"] == 0)),
     }
 
 

@@ -54,9 +54,13 @@ VALIDATION_CORRIDOR_GAPS = (0.15, 0.25)   # not among CORRIDOR_GAPS
 VALIDATION_RADIUS = (0.2, 0.35)
 VALIDATION_OBSTACLES = (1, 5)
 
-NAMED_SUITES = ("paper", "stress", "random", "corridor", "validation", "train")
+GENERALIZATION_SUITES = ("anywhere", "rooms", "clicks", "gaps", "traps")   # research.generalization
+NAMED_SUITES = ("paper", "stress", "random", "corridor", "validation", "train", *GENERALIZATION_SUITES,
+                *(f"{s}_val" for s in GENERALIZATION_SUITES), "generalization", "generalization_val")
 _FILES = {"paper": "paper.yaml", "stress": "stress.yaml", "validation": "validation.yaml",
-          "train": "train.yaml", "random": "random.yaml"}
+          "train": "train.yaml", "random": "random.yaml",
+          **{s: f"{s}_test.yaml" for s in GENERALIZATION_SUITES},
+          **{f"{s}_val": f"{s}_val.yaml" for s in GENERALIZATION_SUITES}}
 PACKAGE = "metric_planner_ros"
 
 VALIDATION_COMMAND = "python -m metric_planner_ros.core.research.suites --write-validation"
@@ -193,7 +197,9 @@ def load_suite_file(path: str | Path) -> list[dict]:
 
 
 def load_named_suite(name: str) -> list[dict]:
-    """Scene dicts for a named suite: paper, stress, random, corridor, validation or train.
+    """Scene dicts for a named suite: paper, stress, random, corridor, validation, train, or a
+    generalization suite (anywhere, rooms, clicks, gaps, traps: the test files; ``<suite>_val``:
+    the validation files; ``generalization`` / ``generalization_val``: all five).
 
     ``random`` and ``corridor`` are generated (``random_suite()``, ``corridor_suite()``); the others
     are read from the scene directory.  A path to an existing YAML file is also accepted.
@@ -202,6 +208,9 @@ def load_named_suite(name: str) -> list[dict]:
         return corridor_suite()
     if name == "random":
         return random_suite()
+    if name in ("generalization", "generalization_val"):   # the union of the five generalization suites
+        suffix = name[len("generalization"):]
+        return [d for s in GENERALIZATION_SUITES for d in load_named_suite(s + suffix)]
     if name in _FILES:
         return load_suite_file(scenes_dir() / _FILES[name])
     p = Path(name)
@@ -241,14 +250,19 @@ def _random_header() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from . import generalization
     ap = argparse.ArgumentParser(prog="python -m metric_planner_ros.core.research.suites",
                                  description="Regenerate the generated scene-suite files.")
     ap.add_argument("--write-validation", action="store_true", help="rewrite config/scenes/validation.yaml")
     ap.add_argument("--write-random", action="store_true", help="rewrite config/scenes/random.yaml")
+    ap.add_argument("--write-generalization", action="store_true",
+                    help="rewrite config/scenes/<suite>_{test,val}.yaml of the generalization suites")
+    ap.add_argument("--suite", action="append", choices=generalization.SUITES,
+                    help="with --write-generalization: only this suite (repeatable)")
     ap.add_argument("--dir", type=Path, default=None, help="output directory (default: the scene directory)")
-    ap.add_argument("--list", action="store_true", help="print the scene names of every named suite")
+    ap.add_argument("--list", action="store_true", help="print the scene counts of every named suite (scene dir)")
     args = ap.parse_args(argv)
-    if not (args.write_validation or args.write_random or args.list):
+    if not (args.write_validation or args.write_random or args.write_generalization or args.list):
         ap.print_help()
         return 2
     out_dir = args.dir if args.dir is not None else Path(__file__).resolve().parents[3] / "config" / "scenes"
@@ -256,10 +270,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(write_suite(out_dir / "validation.yaml", validation_suite(), _validation_header()))
     if args.write_random:
         print(write_suite(out_dir / "random.yaml", random_suite(), _random_header()))
+    if args.write_generalization:
+        for p in generalization.write_all(out_dir, tuple(args.suite) if args.suite else generalization.SUITES):
+            print(p)
     if args.list:
         for name in NAMED_SUITES:
             scenes = load_named_suite(name)
-            print(f"{name} ({len(scenes)}): {' '.join(s['name'] for s in scenes)}")
+            nd = [len(s["obstacles"]) for s in scenes]
+            print(f"{name}: {len(scenes)} scenes, {min(nd)}-{max(nd)} discs")
     return 0
 
 
