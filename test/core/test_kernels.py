@@ -134,7 +134,12 @@ def random_scene_arrays(rng, k):
     return obs, rng.uniform(-1, 1, 2)
 
 
-@pytest.mark.parametrize("cfg,stage", [({}, 3), ({"frame_heads": False}, 3), ({}, 1), ({}, 2)])
+INVARIANT = {"features": "local", "goal": "local", "amplitude": "exp", "h_max": 40.0}
+
+
+@pytest.mark.parametrize("cfg,stage", [({}, 3), ({"frame_heads": False}, 3), ({}, 1), ({}, 2), (INVARIANT, 3),
+                                       (INVARIANT, 1), ({"features": "local"}, 2), ({"goal": "local"}, 1),
+                                       ({"amplitude": "exp"}, 3)])
 def test_compiled_encoder_router_composer_equal_torch_on_random_networks(cfg, stage):
     model = random_network(7, **cfg)
     model.set_stage(stage)
@@ -147,7 +152,10 @@ def test_compiled_encoder_router_composer_equal_torch_on_random_networks(cfg, st
         gx, gy = np.meshgrid(xs, xs)
         pts = np.concatenate([np.stack([gx.ravel(), gy.ravel()], -1), obs[:, :2], goal[None]])
         got = compose_rows(router(obs, goal), pts, np.float64).T
-        assert rel_err(got, torch_h(model, obs, goal, pts)) < 1e-12
+        ref = torch_h(model, obs, goal, pts)
+        assert rel_err(got, ref) < 1e-12
+        if cfg.get("goal") == "local" and k == 0:
+            assert np.all(ref == 0.0)       # no obstacles, no length scale: the goal term is off
 
 
 def test_the_field_refuses_compiled_code_that_no_longer_mirrors_the_model():
@@ -196,7 +204,7 @@ def test_composer_is_a_sum_over_keypoints():
     def part(rows):   # a subset of obstacle rows plus the goal keypoint (always the last row)
         rows = list(rows) + [5]
         sub = SceneTables(tab.wg[rows], tab.wo[rows], tab.hp[rows], tab.cg[rows], tab.co[rows], tab.blend[rows],
-                          tab.keypoints[rows], tab.goal)
+                          tab.keypoints[rows], tab.goal, tab.reach)
         return compose_rows(sub, pts, np.float64)
     assert rel_err(part([0, 1, 2]) + part([3, 4]) - part([]), compose_rows(tab, pts, np.float64)) < 1e-12
 
@@ -224,7 +232,8 @@ def test_lattice_metric_is_bound_sym_then_expsym():
     perm = rng.permutation(P)
     out = np.empty((P, 3))
     g = [np.empty(P) for _ in range(3)]
-    lattice_metric(np.ascontiguousarray(h.T), perm, 20.0, out, *g)
+    blocks = (np.array([0, 1000]), np.array([1000, P]), np.ones(2, dtype=bool))
+    lattice_metric(np.ascontiguousarray(h.T), perm, 20.0, out, *g, *blocks)
     ref = bound_sym(torch.as_tensor(h), 20.0)
     assert np.max(np.abs(out[perm] - ref.numpy())) < 1e-12 * 20
     ref_g = expsym(ref).numpy()
@@ -333,6 +342,13 @@ def test_dijkstra_equals_scipy_and_its_tree_is_shortest():
         assert np.array_equal(reach, np.isfinite(d1))
         assert np.max(np.abs(d1[reach] - d0[reach])) <= 1e-12 * max(np.max(d0[reach]), 1.0)
         assert np.all(p1[~reach] == -9999) and p1[src] == -9999
+        # A* with the admissible bound of the field's smallest eigenvalue: the same distance to any target
+        lam = float(np.min(np.linalg.eigvalsh(g.numpy())))
+        for tgt in np.flatnonzero(reach)[::211]:
+            da, pa = search.shortest_path(LAT, cost, src, tgt, lam * (1 - 1e-9))
+            assert abs(da[tgt] - d0[tgt]) <= 1e-12 * max(d0[tgt], 1.0)
+            chain = search.node_chain(pa, tgt, src)
+            assert chain[0] == tgt and chain[-1] == src
         for node in np.flatnonzero(reach)[::37]:
             chain = search.node_chain(p1, node, src)
             steps = [cost[a][np.flatnonzero(a + LAT.di * LAT.nx + LAT.dj == b)[0]] for a, b in zip(chain[:-1], chain[1:])]

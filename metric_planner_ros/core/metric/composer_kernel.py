@@ -29,8 +29,8 @@ from .fexp import fexp
 
 
 @njit_fast
-def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, iso, cutoff_log, out,
-             eps_k, eps_d, one, two):
+def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, iso, cutoff_log, reach2, out,
+             live_block, eps_k, eps_d, one, two):
     """H components into out (3,P) for points (px, py), per block [starts[b], ends[b]).
 
     Tables per (keypoint k, slot s): wg/wo the signed goal-/keypoint-centred kernel weights
@@ -38,6 +38,9 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
     the direction rows of the 6 non-iso slots (Δθ and the shear's 45° folded in), iso[s] whether
     slot s is isotropic. A kernel term is skipped on a block when its bound at the block's
     nearest point to its centre is below exp(cutoff_log) (cutoff_log = -inf: nothing skipped).
+    ``live_block[b]`` tells whether any term was live on block b (else its H is exactly 0).
+    ``reach2`` > 0: the last keypoint (the goal's) is windowed by (1 - d²/reach2)² within the reach (d the
+    distance to the goal) and skipped on blocks wholly beyond it.
     """
     K, S = wg.shape
     B = 0
@@ -54,6 +57,7 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
     ha = np.empty(B, dt)
     hb = np.empty(B, dt)
     hc = np.empty(B, dt)
+    win = np.empty(B, dt)
     live_g = np.zeros(wg.shape[1], dtype=np.bool_)
     live_o = np.zeros(wg.shape[1], dtype=np.bool_)
     for b in range(starts.shape[0]):
@@ -66,34 +70,46 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
             xhi = max(xhi, px[j])
             ylo = min(ylo, py[j])
             yhi = max(yhi, py[j])
-        for j in range(n):
-            ex = gx0 - px[a0 + j]
-            ey = gy0 - py[a0 + j]
-            d2 = ex * ex + ey * ey
-            lg[j] = math.log(d2 + eps_k)
-            inv = one / math.sqrt(d2 + eps_d)
-            ux[j] = ex * inv
-            uy[j] = ey * inv
-            ha[j] = 0.0
-            hb[j] = 0.0
-            hc[j] = 0.0
         dgx = max(max(xlo - gx0, gx0 - xhi), 0.0)
         dgy = max(max(ylo - gy0, gy0 - yhi), 0.0)
         lbg = math.log(dgx * dgx + dgy * dgy + 1e-12)
+        goal_out = reach2 > 0.0 and dgx * dgx + dgy * dgy >= reach2
+        prepared = False            # the per-point goal terms, computed once a live term is found
         for k in range(K):
+            if goal_out and k == K - 1:
+                continue
             xk, yk = kx[k], ky[k]
             dkx = max(max(xlo - xk, xk - xhi), 0.0)
             dky = max(max(ylo - yk, yk - yhi), 0.0)
             lbk = math.log(dkx * dkx + dky * dky + 1e-12)
             # which kernel terms are live on this block; keypoint-centred ones need ln d_k^2, every
             # live non-iso slot needs the keypoint's normal: each is computed once per block
-            need_lk, need_n = False, False
+            need_lk, need_n, any_live = False, False, False
             for s in range(S):
                 lg_ok = wg[k, s] != 0.0 and math.log(abs(wg[k, s])) - math.exp(hp[k, s] * lbg + cg[k, s]) > cutoff_log
                 lo_ok = wo[k, s] != 0.0 and math.log(abs(wo[k, s])) - math.exp(hp[k, s] * lbk + co[k, s]) > cutoff_log
                 live_g[s], live_o[s] = lg_ok, lo_ok
                 need_lk = need_lk or lo_ok
                 need_n = need_n or ((lg_ok or lo_ok) and not iso[s])
+                any_live = any_live or lg_ok or lo_ok
+            if not any_live:
+                continue
+            if not prepared:
+                prepared = True
+                for j in range(n):
+                    ex = gx0 - px[a0 + j]
+                    ey = gy0 - py[a0 + j]
+                    d2 = ex * ex + ey * ey
+                    lg[j] = math.log(d2 + eps_k)
+                    inv = one / math.sqrt(d2 + eps_d)
+                    ux[j] = ex * inv
+                    uy[j] = ey * inv
+                    if reach2 > 0.0:
+                        x = max(one - d2 / reach2, 0.0)
+                        win[j] = x * x
+                    ha[j] = 0.0
+                    hb[j] = 0.0
+                    hc[j] = 0.0
             if need_lk or need_n:
                 for j in range(n):
                     dx = px[a0 + j] - xk
@@ -119,6 +135,9 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
                 else:
                     for j in range(n):
                         mag[j] = w_o * fexp(-fexp(h * lk[j] + c_o))
+                if reach2 > 0.0 and k == K - 1:
+                    for j in range(n):
+                        mag[j] *= win[j]
                 if iso[s]:
                     for j in range(n):
                         ha[j] += mag[j]
@@ -135,10 +154,11 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
                         ha[j] += cc
                         hc[j] -= cc
                         hb[j] += two * q * vx * vy
+        live_block[b] = prepared
         for j in range(n):
-            out[0, a0 + j] = ha[j]
-            out[1, a0 + j] = hb[j]
-            out[2, a0 + j] = hc[j]
+            out[0, a0 + j] = ha[j] if prepared else 0.0
+            out[1, a0 + j] = hb[j] if prepared else 0.0
+            out[2, a0 + j] = hc[j] if prepared else 0.0
 
 
 class SceneTables:
@@ -147,12 +167,14 @@ class SceneTables:
     wg/wo (K, 9): signed goal-/keypoint-centred kernel weights g·α·sgn·w_ker; hp = p/2; cg/co
     = ln(σ d) - hp ln(r²) of the goal kernel (r̂ = range·Δs) and of the keypoint kernel
     (r̃ = r_k·Δs; r̂ for the goal keypoint); blend (K, 12, 4): the non-iso slots' direction rows
-    (x rows then y rows) multiplying (goal-dir x, y, normal x, y), Δθ and the shear's 45° folded in.
+    (x rows then y rows) multiplying (goal-dir x, y, normal x, y), Δθ and the shear's 45° folded in;
+    ``reach``: the bounded support of the goal keypoint's terms (0: unbounded, the paper's model).
     """
 
-    def __init__(self, wg, wo, hp, cg, co, blend, keypoints, goal):
+    def __init__(self, wg, wo, hp, cg, co, blend, keypoints, goal, reach: float = 0.0):
         self.wg, self.wo, self.hp, self.cg, self.co, self.blend = wg, wo, hp, cg, co, blend
         self.keypoints, self.goal = keypoints, goal
+        self.reach = float(reach)     # > 0: the goal keypoint's window (model.goal_window), metres
         self.K = len(keypoints)
         self._by_dtype: dict = {}
 
@@ -174,8 +196,9 @@ class SceneTables:
 
 
 def compose_rows(tab: SceneTables, points, dtype=np.float64, ranges=None, cutoff: float = 0.0,
-                 block: int = 256) -> np.ndarray:
-    """Unbounded H at points (P,2) as rows (3, P): H_xx, H_xy, H_yy.
+                 block: int = 256, return_live: bool = False):
+    """Unbounded H at points (P,2) as rows (3, P): H_xx, H_xy, H_yy (and, with ``return_live``, a bool per
+    block: whether any term was live there; where not, H is exactly 0).
 
     Points are processed in blocks: consecutive runs of ``block``, or the given ``ranges``
     [(start, end)] (e.g. the tiles of ``lattice_tiles``, which make the cut-off effective).
@@ -184,7 +207,7 @@ def compose_rows(tab: SceneTables, points, dtype=np.float64, ranges=None, cutoff
     P = len(pts)
     out = np.empty((3, P), dtype=dtype)
     if P == 0:
-        return out
+        return (out, np.zeros(0, dtype=bool)) if return_live else out
     if ranges is None:
         starts = np.arange(0, P, block, dtype=np.int64)
         ends = np.minimum(starts + block, P)
@@ -195,9 +218,11 @@ def compose_rows(tab: SceneTables, points, dtype=np.float64, ranges=None, cutoff
     px = np.ascontiguousarray(pts[:, 0], dtype=dtype)
     py = np.ascontiguousarray(pts[:, 1], dtype=dtype)
     cl = math.log(cutoff) if cutoff > 0 else -1e300       # finite: the kernel is compiled with fast-math
-    _compose(px, py, starts, ends, kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso, cl, out,
+    reach2 = tab.reach * tab.reach if tab.reach > 0 else -1.0
+    live = np.empty(len(starts), dtype=np.bool_)
+    _compose(px, py, starts, ends, kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso, cl, dtype(reach2), out, live,
              dtype(1e-12), dtype(1e-18), dtype(1.0), dtype(2.0))
-    return out
+    return (out, live) if return_live else out
 
 
 def lattice_tiles(mx: int, my: int, tile: int = 16):

@@ -2,26 +2,78 @@
 
 Both the torch network (``metric.model``) and the compiled Encoder + Router
 (``metric.router_kernel``) take their input from here, so a change of features is made once.
+Two kinds (``ModelConfig.features``), 7 numbers per keypoint, obstacles first, the goal keypoint last:
+
+* ``absolute`` (the paper's reading): position, radius, offset to the goal, is_obstacle, is_goal;
+* ``local`` (invariant): an obstacle sees only itself and its neighbours, in units of its own radius,
+  and not the goal: (Σ wⱼ, Σ wⱼ λⱼ, log(r/ℓ), Σ wⱼ², Σ wⱼ gⱼ, 1, 0). For another disc j, gⱼ is the
+  rim-to-rim gap over r (clipped below at -1), wⱼ = max(e^{-gⱼ} - e^{-4}, 0) its weight (0 beyond a
+  gap of 4 r), λⱼ = log(rⱼ/r) clipped to ±3, and ℓ the scene's median radius (``goal_scale``; log
+  clipped to ±3). Sums over the other discs are continuous in the scene and do not depend on the
+  order of the discs. The goal keypoint is (0, 0, 0, 0, 0, 0, 1). Every number is unchanged when
+  the whole scene is rotated, translated or uniformly scaled, and no obstacle's features depend on
+  the goal, so a map's obstacle terms can be reused for every goal.
 """
 from __future__ import annotations
 
 import numpy as np
 
-FEAT_DIM = 7  # per keypoint: position (x, y), radius, offset to the goal (x, y), is_obstacle, is_goal
+FEAT_DIM = 7
+FEATURE_KINDS = ("absolute", "local")
+GAP_MIN, GAP_REACH = -1.0, 4.0    # gaps in units of the radius: clipped below; no weight beyond GAP_REACH
+LOG_RATIO_CLIP = 3.0
+_BRUTE_FORCE = 512                # up to this many discs all pairs are summed; beyond, a k-d tree finds them
 
 
-def keypoint_features(obstacles, goal) -> np.ndarray:
-    """(K = N + 1, 7) float64: position, radius, offset to goal, is_obstacle, is_goal; the goal keypoint last.
+def goal_scale(obstacles) -> float:
+    """The scene's length scale ℓ: the median obstacle radius (1.0 without obstacles)."""
+    r = np.asarray(obstacles, dtype=np.float64).reshape(-1, 3)[:, 2]
+    return float(np.median(r)) if len(r) else 1.0
 
-    Obstacle k: (x_k, y_k, r_k, g_x - x_k, g_y - y_k, 1, 0); the goal: (g_x, g_y, 0, 0, 0, 0, 1).
-    """
+
+def keypoint_features(obstacles, goal, kind: str = "absolute") -> np.ndarray:
+    """(K = N + 1, 7) float64 features of the ``kind`` of the module docstring; the goal keypoint last."""
     obs = np.asarray(obstacles, dtype=np.float64).reshape(-1, 3)
     g = np.asarray(goal, dtype=np.float64).reshape(2)
     n = len(obs)
     f = np.zeros((n + 1, FEAT_DIM))
-    f[:n, :3] = obs
-    f[:n, 3:5] = g[None] - obs[:, :2]
     f[:n, 5] = 1.0
-    f[n, :2] = g
     f[n, 6] = 1.0
+    if kind == "absolute":
+        f[:n, :3] = obs
+        f[:n, 3:5] = g[None] - obs[:, :2]
+        f[n, :2] = g
+    elif kind == "local":
+        if n:
+            f[:n, [0, 1, 3, 4]] = neighbour_sums(obs)
+            f[:n, 2] = np.clip(np.log(obs[:, 2] / goal_scale(obs)), -LOG_RATIO_CLIP, LOG_RATIO_CLIP)
+    else:
+        raise ValueError(f"feature kind must be one of {FEATURE_KINDS}, got {kind!r}")
     return f
+
+
+def neighbour_sums(obs: np.ndarray) -> np.ndarray:
+    """Per disc (N, 4): Σ wⱼ, Σ wⱼ λⱼ, Σ wⱼ², Σ wⱼ gⱼ over the other discs (see the module docstring)."""
+    n = len(obs)
+    out = np.zeros((n, 4))
+    if n < 2:
+        return out
+    if n <= _BRUTE_FORCE:
+        rows, cols = np.nonzero(~np.eye(n, dtype=bool))
+    else:
+        from scipy.spatial import cKDTree
+        # a disc j can weigh on disc k only when |c_j - c_k| < r_k (1 + GAP_REACH) + r_j
+        reach = obs[:, 2] * (1.0 + GAP_REACH) + obs[:, 2].max()
+        lists = cKDTree(obs[:, :2]).query_ball_point(obs[:, :2], reach)
+        rows = np.repeat(np.arange(n), [len(c) for c in lists])
+        cols = np.concatenate([np.asarray(c, dtype=np.intp) for c in lists])
+        keep = rows != cols
+        rows, cols = rows[keep], cols[keep]
+    r = obs[rows, 2]
+    d = np.hypot(obs[cols, 0] - obs[rows, 0], obs[cols, 1] - obs[rows, 1])
+    g = np.maximum((d - obs[cols, 2] - r) / r, GAP_MIN)
+    w = np.maximum(np.exp(-g) - np.exp(-GAP_REACH), 0.0)
+    lam = np.clip(np.log(obs[cols, 2] / r), -LOG_RATIO_CLIP, LOG_RATIO_CLIP)
+    for c, v in enumerate((w, w * lam, w * w, w * g)):
+        out[:, c] = np.bincount(rows, weights=v, minlength=n)
+    return out

@@ -99,10 +99,11 @@ class MetricField:
         P = len(points)
         if tables is not None:
             perm, ranges, tile_pts = tiles
-            hc = compose_rows(tables, tile_pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF)
+            hc, live = compose_rows(tables, tile_pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF, return_live=True)
             h = np.empty((P, 3))
             gxx, gxy, gyy = np.empty(P), np.empty(P), np.empty(P)
-            lattice_metric(hc, perm, self.h_max, h, gxx, gxy, gyy)
+            starts, ends = (np.array(v, dtype=np.int64) for v in zip(*ranges))
+            lattice_metric(hc, perm, self.h_max, h, gxx, gxy, gyy, starts, ends, live)
             return h, gxx, gxy, gyy
         with torch.no_grad():
             h = self._model32.lie_field(torch.tensor(obstacles).float(), torch.tensor(goal).float(),
@@ -124,7 +125,8 @@ class MetricField:
         P = len(points)
         h = np.empty((P, 3))
         gxx, gxy, gyy = np.empty(P), np.empty(P), np.empty(P)
-        lattice_metric(compose_rows(tables, points, np.float64), np.arange(P), self.h_max, h, gxx, gxy, gyy)
+        one = (np.zeros(1, dtype=np.int64), np.full(1, P, dtype=np.int64), np.ones(1, dtype=bool))
+        lattice_metric(compose_rows(tables, points, np.float64), np.arange(P), self.h_max, h, gxx, gxy, gyy, *one)
         return np.stack([gxx, gxy, gxy, gyy], -1).reshape(P, 2, 2)
 
     def torch_metric(self, obstacles, goal):

@@ -15,12 +15,16 @@ from torch import nn
 from torch.nn import functional as F
 
 from . import features
-from .features import FEAT_DIM
+from .features import FEAT_DIM, FEATURE_KINDS, goal_scale
 from .lie import bound_sym, expsym
 
 N_GENERATORS = 3
 DIR_BASES = ("goal", "normal", "tangent")
 KERNEL_SOURCES = ("goal", "obstacle")
+AMP_LOG_MAX = 40.0     # amplitude="exp": ln(amplitude) = AMP_LOG_MAX tanh(raw / AMP_SOFTNESS)
+AMP_SOFTNESS = 4.0
+GOAL_RANGE_MAX = 4.0   # goal="local": the goal kernel's range is GOAL_RANGE_MAX sigmoid(raw) (x median radius)
+GOAL_REACH = 4.0       # goal="local": the goal keypoint's terms are windowed to GOAL_REACH median radii
 
 
 def strict_from_dict(cls, d: dict, what: str):
@@ -45,6 +49,17 @@ class ModelConfig:
     frame_heads: bool = True      # ablation: False freezes dtheta = 0, ds = 1
     gating: str = "dense"         # "dense" sigmoid gates or "topk" hard top-k selection
     top_k: int = 6
+    # issue 10's levers (the defaults are the paper's model; docs/DESIGN.md "Invariant model")
+    features: str = "absolute"    # keypoint features (metric.features): "absolute" (paper) or "local" (invariant)
+    goal: str = "absolute"        # "absolute" (paper) or "local": obstacles ignore the goal, the goal kernel's
+                                  # reach is bounded, in units of the median obstacle radius
+    amplitude: str = "softplus"   # "softplus" (paper) or "exp": log-amplitude, for barriers up to h_max
+
+    def __post_init__(self):
+        for name, allowed in (("features", FEATURE_KINDS), ("goal", ("absolute", "local")),
+                              ("amplitude", ("softplus", "exp")), ("gating", ("dense", "topk"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"model config {name}={getattr(self, name)!r}: must be one of {allowed}")
 
     @property
     def n_slots(self) -> int:
@@ -58,9 +73,10 @@ class ModelConfig:
         return strict_from_dict(cls, d, "model")
 
 
-def keypoint_features(obstacles: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+def keypoint_features(obstacles: torch.Tensor, goal: torch.Tensor, kind: str = "absolute") -> torch.Tensor:
     """``metric.features.keypoint_features`` as a tensor of the goal's dtype (features carry no gradient)."""
-    f = features.keypoint_features(obstacles.detach().cpu().double().numpy(), goal.detach().cpu().double().numpy())
+    f = features.keypoint_features(obstacles.detach().cpu().double().numpy(), goal.detach().cpu().double().numpy(),
+                                   kind)
     return torch.as_tensor(f, dtype=goal.dtype)
 
 
@@ -117,18 +133,37 @@ class Router(nn.Module):
         self.heads = nn.ModuleDict({k: nn.Linear(cfg.router_hidden, s * d) for k, d in self.HEADS.items()})
 
     def forward(self, e: torch.Tensor, dir_mask: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Slot parameters of every keypoint row of ``e`` (obstacles, then the goal keypoint last)."""
         h = self.body(e)
         k, s, eps = e.shape[0], self.cfg.n_slots, self.cfg.eps
         out = {name: head(h).view(k, s, -1) for name, head in self.heads.items()}
-        dir_logits = out["w_dir"].masked_fill(~dir_mask, float("-inf"))
+        mask = dir_mask[None].expand(k, s, 3)
+        ker_logits = out["w_ker"]
+        if self.cfg.goal == "local":
+            # obstacle keypoints (all rows but the last) neither blend the goal direction nor use the
+            # goal-centred kernel; their normal is always available (also in curriculum stage 1)
+            obstacle = torch.arange(k) < k - 1
+            mask = mask.clone()
+            mask[obstacle, :, 0] = False
+            mask[obstacle, :, 1] = True
+            ker_logits = ker_logits.masked_fill(obstacle[:, None, None] & (torch.arange(2) == 0), float("-inf"))
+        dir_logits = out["w_dir"].masked_fill(~mask, float("-inf"))
+        if self.cfg.amplitude == "exp":
+            amplitude = torch.exp(AMP_LOG_MAX * torch.tanh(out["amplitude"][..., 0] / AMP_SOFTNESS))
+        else:
+            amplitude = F.softplus(out["amplitude"][..., 0]) + eps
+        if self.cfg.goal == "local":
+            rng = GOAL_RANGE_MAX * torch.sigmoid(out["range"][..., 0]) + eps
+        else:
+            rng = F.softplus(out["range"][..., 0]) + eps
         p = {
-            "amplitude": F.softplus(out["amplitude"][..., 0]) + eps,
+            "amplitude": amplitude,
             "decay": F.softplus(out["decay"][..., 0]) + eps,
-            "range": F.softplus(out["range"][..., 0]) + eps,
+            "range": rng,
             "gate": torch.sigmoid(out["gate"][..., 0]),
             "sign": torch.tanh(out["sign"][..., 0]),
             "w_dir": torch.softmax(dir_logits, -1),
-            "w_ker": torch.softmax(out["w_ker"], -1),
+            "w_ker": torch.softmax(ker_logits, -1),
             "p": torch.sigmoid(out["p"][..., 0]) * 4.5 + 0.5,
             "sigma": torch.sigmoid(out["sigma"][..., 0]) * 9.9 + 0.1,
             "dtheta": torch.tanh(out["dtheta"][..., 0]) * (math.pi / 6),
@@ -142,6 +177,12 @@ class Router(nn.Module):
 
 def _unit(v: torch.Tensor) -> torch.Tensor:
     return v / torch.sqrt((v * v).sum(-1, keepdim=True) + 1e-18)
+
+
+def goal_window(d2: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
+    """(1 - d²/reach²)² inside the reach, 0 beyond: the bounded support of the local goal term (C¹ at the edge)."""
+    x = torch.clamp(1.0 - d2 / reach ** 2, min=0.0)
+    return x * x
 
 
 def compose_lie(params: dict[str, torch.Tensor], keypoints: torch.Tensor, radii: torch.Tensor,
@@ -178,6 +219,8 @@ def compose_lie(params: dict[str, torch.Tensor], keypoints: torch.Tensor, radii:
     k_goal = torch.exp(-rate * ((d2_g[None, None] + 1e-12) / r_goal[..., None] ** 2) ** half_p)
     k_obs = torch.exp(-rate * ((d2_k[:, None] + 1e-12) / r_obs[..., None] ** 2) ** half_p)
     kern = params["w_ker"][..., 0:1] * k_goal + params["w_ker"][..., 1:2] * k_obs      # (K,S,P)
+    if "goal_window" in params:   # goal="local": the goal keypoint's terms vanish beyond a bounded reach
+        kern = torch.cat([kern[:-1], kern[-1:] * goal_window(d2_g, params["goal_window"])[None, None]], 0)
     gate = params["gate"] if gate_mask is None else params["gate"] * gate_mask
     wk = (gate * params["amplitude"] * params["sign"])[..., None] * kern              # (K,S,P)
     iso, an, sh = wk[:, 0::3], wk[:, 1::3], wk[:, 2::3]
@@ -206,11 +249,21 @@ class MetricNet(nn.Module):
         self.dir_mask[:, :stage] = True
 
     def slot_params(self, obstacles: torch.Tensor, goal: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Per-keypoint, per-slot parameters (each (K, 9[, b])); keypoint order = obstacles, then goal."""
-        feats = keypoint_features(obstacles, goal)
+        """Per-keypoint, per-slot parameters (each (K, 9[, b])); keypoint order = obstacles, then goal.
+
+        With ``goal="local"`` the ranges (used by the goal-centred kernels) are in units of the median
+        obstacle radius, and a scene without obstacles has no length scale: its goal keypoint is gated off
+        (H = 0, G = I everywhere)."""
+        feats = keypoint_features(obstacles, goal, self.cfg.features)
         emb, frame = self.encoder(feats)
         params = self.router(emb, self.dir_mask)
         params["frame"] = frame
+        if self.cfg.goal == "local":
+            scale = goal_scale(obstacles.detach().cpu().double().numpy())
+            params["range"] = params["range"] * scale
+            params["goal_window"] = torch.tensor(GOAL_REACH * scale, dtype=goal.dtype)
+            if len(obstacles) == 0:
+                params["gate"] = params["gate"] * 0.0
         return params
 
     def gate_mask(self, params: dict[str, torch.Tensor]) -> torch.Tensor | None:

@@ -18,7 +18,8 @@ from torch import nn
 
 from ..compile import njit
 from .composer_kernel import SceneTables
-from .features import keypoint_features
+from .features import goal_scale, keypoint_features
+from .model import AMP_LOG_MAX, AMP_SOFTNESS, GOAL_RANGE_MAX, GOAL_REACH
 
 
 @njit
@@ -44,12 +45,13 @@ def _sigmoid(x):
 
 @njit
 def scene_tables(f, radii, r1w, r1b, r2w, r2b, m1w, m1b, m2w, m2b, m3w, m3b, b1w, b1b, b2w, b2b, hw, hb,
-                 dir_mask, eps, frame_heads):
+                 dir_mask, eps, frame_heads, amp_exp, goal_local, scale):
     """Encoder + Router on keypoint features f (K, 7) (obstacles, then the goal keypoint), then the
     Composer tables (wg, wo, hp, cg, co, blend) of ``SceneTables``; ``radii`` (K-1,) are the obstacles'.
 
     Layout: frame head 7-h-4, MLP 7-h-h-e, body e-h-h (SiLU between), the 11 heads stacked in ``hw``
-    in Router.HEADS order; outputs mapped to the paper's ranges exactly as ``Router.forward``."""
+    in Router.HEADS order; outputs mapped to the paper's ranges exactly as ``Router.forward``, with its
+    options ``amp_exp`` (amplitude="exp") and ``goal_local`` (goal="local", ranges times ``scale``)."""
     K, S = f.shape[0], dir_mask.shape[0]
     n = K - 1
     raw = _dense(_dense(f, r1w, r1b, True), r2w, r2b, False)
@@ -72,28 +74,42 @@ def scene_tables(f, radii, r1w, r1b, r2w, r2b, m1w, m1b, m2w, m2b, m3w, m3b, b1w
     hp, cg, co = np.empty((K, S)), np.empty((K, S)), np.empty((K, S))
     blend = np.empty((K, 12, 4))
     wdir = np.empty(3)
+    live = np.zeros(3, dtype=np.bool_)
     for k in range(K):
         r = 0
+        obstacle_row = goal_local and k < n
         for s in range(S):
-            amp = _softplus(out[k, s]) + eps
+            if amp_exp:
+                amp = math.exp(AMP_LOG_MAX * math.tanh(out[k, s] / AMP_SOFTNESS))
+            else:
+                amp = _softplus(out[k, s]) + eps
             decay = _softplus(out[k, S + s]) + eps
-            rng = _softplus(out[k, 2 * S + s]) + eps
-            gate = _sigmoid(out[k, 3 * S + s])
+            if goal_local:
+                rng = (GOAL_RANGE_MAX * _sigmoid(out[k, 2 * S + s]) + eps) * scale
+            else:
+                rng = _softplus(out[k, 2 * S + s]) + eps
+            gate = _sigmoid(out[k, 3 * S + s]) if not (goal_local and n == 0) else 0.0
             sign = math.tanh(out[k, 4 * S + s])
             mx = -np.inf
             for d in range(3):
-                if dir_mask[s, d]:
+                if (dir_mask[s, d] and not (obstacle_row and d == 0)) or (obstacle_row and d == 1):
+                    live[d] = True
                     mx = max(mx, out[k, 5 * S + 3 * s + d])
+                else:
+                    live[d] = False
             tot = 0.0
             for d in range(3):
-                wdir[d] = math.exp(out[k, 5 * S + 3 * s + d] - mx) if dir_mask[s, d] else 0.0
+                wdir[d] = math.exp(out[k, 5 * S + 3 * s + d] - mx) if live[d] else 0.0
                 tot += wdir[d]
             for d in range(3):
                 wdir[d] /= tot
             a0, a1 = out[k, 8 * S + 2 * s], out[k, 8 * S + 2 * s + 1]
-            mk = max(a0, a1)
-            e0, e1 = math.exp(a0 - mk), math.exp(a1 - mk)
-            wk0, wk1 = e0 / (e0 + e1), e1 / (e0 + e1)
+            if obstacle_row:
+                wk0, wk1 = 0.0, 1.0
+            else:
+                mk = max(a0, a1)
+                e0, e1 = math.exp(a0 - mk), math.exp(a1 - mk)
+                wk0, wk1 = e0 / (e0 + e1), e1 / (e0 + e1)
             p = _sigmoid(out[k, 10 * S + s]) * 4.5 + 0.5
             sigma = _sigmoid(out[k, 11 * S + s]) * 9.9 + 0.1
             dtheta = math.tanh(out[k, 12 * S + s]) * (math.pi / 6) if frame_heads else 0.0
@@ -149,16 +165,18 @@ class CompiledRouter:
         cfg = model.cfg
         if (s1, s2, s3, s4, s5) != ("silu",) * 5 or cfg.gating != "dense" or cfg.n_slots != 9 or r1w.shape[1] != 7:
             return
+        self.features, self.goal_local = cfg.features, cfg.goal == "local"
         self.args = (r1w, r1b, r2w, r2b, m1w, m1b, m2w, m2b, m3w, m3b, b1w, b1b, b2w, b2b,
                      np.ascontiguousarray(np.concatenate([w for w, _ in heads], 0)),
                      np.ascontiguousarray(np.concatenate([b for _, b in heads], 0)),
                      np.ascontiguousarray(model.dir_mask.detach().cpu().numpy(), dtype=np.bool_),
-                     float(cfg.eps), bool(cfg.frame_heads))
+                     float(cfg.eps), bool(cfg.frame_heads), cfg.amplitude == "exp", cfg.goal == "local")
         self.usable = True
 
     def __call__(self, obstacles, goal) -> SceneTables:
         obs = np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 3)
         g = np.ascontiguousarray(goal, dtype=np.float64).reshape(2)
-        wg, wo, hp, cg, co, blend = scene_tables(keypoint_features(obs, g), np.ascontiguousarray(obs[:, 2]),
-                                                 *self.args)
-        return SceneTables(wg, wo, hp, cg, co, blend, np.concatenate([obs[:, :2], g[None]], 0), g)
+        wg, wo, hp, cg, co, blend = scene_tables(keypoint_features(obs, g, self.features),
+                                                 np.ascontiguousarray(obs[:, 2]), *self.args, goal_scale(obs))
+        reach = GOAL_REACH * goal_scale(obs) if self.goal_local else 0.0
+        return SceneTables(wg, wo, hp, cg, co, blend, np.concatenate([obs[:, :2], g[None]], 0), g, reach)

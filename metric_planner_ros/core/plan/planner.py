@@ -5,8 +5,8 @@ One request, each stage timed (``PlanResult.timings``, milliseconds):
   field   H and G = exp(H) from the network on the half-spacing lattice (``metric.field``; cached per scene);
   graph   Simpson edge costs under G, minus the edges the geometric guard removes (``plan.graph``,
           ``plan.collision``; cached with the field);
-  search  Dijkstra from the goal's node (``plan.search``; the tree is cached, so a new start on the same
-          scene only follows predecessors);
+  search  A* from the goal's node to the start's, with an admissible heuristic from the field's smallest
+          eigenvalue (``plan.search``);
   refine  L-BFGS on the discretised path cost under the interpolated field, endpoints fixed (``plan.smoother``),
           kept only when it is cheaper under the exact metric and still collision-free;
   verify  exact clearance of the returned polyline against the (inflated) discs (``world.geometry``).
@@ -31,7 +31,7 @@ from .collision import entry_node, guarded_edges, no_edges_removed
 from .graph import edge_costs
 from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_shape, graph_side
 from .result import REASONS, PlanResult, failed
-from .search import node_chain, shortest_tree
+from .search import node_chain, shortest_path
 from .smoother import smooth
 from .tolerance import relax_goal
 
@@ -65,10 +65,10 @@ _OPTION_RULES = {   # option -> (check, what a valid value is)
 class _Prepared:
     """Per-scene cache: the field on the half lattice and the guarded graph's dense cost array."""
 
-    def __init__(self, h_half, graph, t_field: float, t_graph: float, tables):
+    def __init__(self, h_half, graph, t_field: float, t_graph: float, tables, lambda_min: float):
         self.h_half, self.graph, self.t_field, self.t_graph = h_half, graph, t_field, t_graph
         self.tables = tables          # the scene's compiled Composer tables, or None on the torch path
-        self.trees: dict[int, tuple] = {}   # goal node -> (dist, pred) of Dijkstra from the goal
+        self.lambda_min = lambda_min  # smallest eigenvalue of G on the lattice: the A* heuristic's scale²
         self.goal_node = None         # (entry node of the goal,) once computed
 
 
@@ -157,12 +157,13 @@ class MetricPlanner:
         return self.field.at(scene.obstacles, scene.goal, pts).reshape(len(ys), len(xs), 2, 2)
 
     def path_cost(self, scene: Scene, path: np.ndarray, goal=None) -> float:
-        """Eq. (path_cost) of a polyline under this scene's metric (torch reference, float64, sub-steps ≤ cost_step)."""
+        """Eq. (path_cost) of a polyline under this scene's metric (float64, sub-steps ≤ cost_step; the compiled
+        kernels when they apply, equal to the torch reference to 1e-9)."""
         if len(path) < 2:
             return 0.0
-        with torch.no_grad():
-            return self.field.exact_cost(None, scene.obstacles, scene.goal if goal is None else goal,
-                                         np.asarray(path, float), self.cost_step)
+        goal = scene.goal if goal is None else goal
+        return self.field.exact_cost(self.field.tables(scene.obstacles, goal), scene.obstacles, goal,
+                                     np.asarray(path, float), self.cost_step)
 
     # ------------------------------------------------------------------ preparation (cached)
     def graph_size(self) -> int:
@@ -227,8 +228,10 @@ class MetricPlanner:
         discs = inflate(scene.obstacles, self.robot_radius)
         removed = guarded_edges(lat, discs, self.guard_margin) if self.guard and len(discs) else no_edges_removed(lat)
         graph = edge_costs(lat, gxx, gxy, gyy, removed)
+        # every edge costs at least sqrt(lambda_min)|delta| (Simpson's samples are lattice points): A*'s bound
+        lambda_min = float(np.min(0.5 * (gxx + gyy) - np.hypot(0.5 * (gxx - gyy), gxy))) * (1.0 - 1e-9)
         t2 = time.perf_counter()
-        prep = _Prepared(h, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables)
+        prep = _Prepared(h, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables, lambda_min)
         self._cache[key] = prep
         while len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
@@ -330,12 +333,8 @@ class MetricPlanner:
         t_node = prep.goal_node[0]
         if s_node is None or t_node is None:
             return None
-        # edge costs and the guard are symmetric, so one Dijkstra tree from the goal answers every
-        # start on this scene: it is cached with the scene's graph
-        tree = prep.trees.get(t_node)
-        if tree is None:
-            tree = prep.trees[t_node] = shortest_tree(lat, prep.graph, t_node)
-        dist, pred = tree
+        # edge costs and the guard are symmetric: A* from the goal's node to the start's
+        dist, pred = shortest_path(lat, prep.graph, t_node, s_node, prep.lambda_min)
         if not math.isfinite(dist[s_node]):
             return None
         return _dedupe(np.vstack([start, lat.nodes[node_chain(pred, s_node, t_node)], goal]))

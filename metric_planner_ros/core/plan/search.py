@@ -1,11 +1,15 @@
-"""Shortest paths on the dense grid graph (compiled Dijkstra with an indexed binary heap).
+"""Shortest paths on the dense grid graph: compiled Dijkstra and A*, on one indexed binary heap.
 
-G = exp(H) may have eigenvalues < 1, so a Euclidean A* heuristic would not be admissible; Dijkstra
-needs none. The planner runs it once per scene *from the goal* (costs and guard are symmetric),
-so its tree answers every start on that scene. test/core/test_kernels.py checks distances and
-predecessors against ``scipy.sparse.csgraph.dijkstra`` on the same graph.
+G = exp(H) may have eigenvalues < 1, so the plain Euclidean A* heuristic is not admissible. Every edge
+cost (Simpson's rule of sqrt(δᵀGδ), ``plan.graph``) is at least sqrt(λ_min)·|δ| with λ_min the
+smallest eigenvalue of G over the lattice, so h(n) = sqrt(λ_min)·|n − target| is admissible and
+consistent (a scaled Euclidean distance), and A* with it returns a shortest path; ``shortest_path``
+uses it (the planner searches from the goal to the start). ``shortest_tree`` is the full Dijkstra
+tree. test/core/test_kernels.py checks both against ``scipy.sparse.csgraph.dijkstra``.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -15,28 +19,40 @@ from .lattice import Lattice
 
 @njit
 def _dijkstra(cost, nx, dj, di, source):
-    """Single-source shortest paths on a dense (node, offset) cost array (neighbour of u by offset k:
+    return _search(cost, nx, dj, di, source, -1, 0.0, 0.0, 0.0)
+
+
+@njit
+def _search(cost, nx, dj, di, source, target, hx, hy, scale):
+    """Shortest paths from ``source`` on a dense (node, offset) cost array (neighbour of u by offset k:
     u + di[k] nx + dj[k], present when cost[u, k] is finite): (dist, pred) like scipy's csgraph dijkstra
-    with return_predecessors (unreached: dist inf, pred -9999). Every node is in the heap at most
-    once (decrease-key), so there are at most N pops."""
+    with return_predecessors (unreached: dist inf, pred -9999). With ``target`` >= 0 it is A* with the
+    heuristic scale·|n − target| (hx, hy the node spacings) and stops when the target is settled (dist and
+    pred are then final on the settled nodes only). Every node is in the heap at most once
+    (decrease-key), so there are at most N pops."""
     N, D = cost.shape
     step = np.empty(D, dtype=np.int64)
     for k in range(D):
         step[k] = di[k] * nx + dj[k]
     dist = np.full(N, np.inf)
+    key = np.full(N, np.inf)                      # dist + heuristic (= dist for Dijkstra)
     pred = np.full(N, -9999, dtype=np.int32)
     pos = np.full(N, -1, dtype=np.int32)          # index in the heap; -1 not queued, -2 settled
     heap = np.empty(N, dtype=np.int32)
+    tx, ty = (target % nx) * hx, (target // nx) * hy
     size = 1
     heap[0] = source
     pos[source] = 0
     dist[source] = 0.0
+    key[source] = 0.0
     while size > 0:
         u = heap[0]
         pos[u] = -2
         size -= 1
         if size > 0:
-            size = _pop_root(heap, pos, dist, size)
+            size = _pop_root(heap, pos, key, size)
+        if u == target:
+            break
         du = dist[u]
         for k in range(D):
             c = cost[u, k]
@@ -47,7 +63,12 @@ def _dijkstra(cost, nx, dj, di, source):
                     if nd < dist[v]:
                         dist[v] = nd
                         pred[v] = u
-                        size = _push_or_decrease(heap, pos, dist, v, nd, size)
+                        kv = nd
+                        if target >= 0:
+                            ex, ey = (v % nx) * hx - tx, (v // nx) * hy - ty
+                            kv += scale * math.sqrt(ex * ex + ey * ey)
+                        key[v] = kv
+                        size = _push_or_decrease(heap, pos, key, v, kv, size)
     return dist, pred
 
 
@@ -115,6 +136,14 @@ def _chain(pred, s, t):
 def shortest_tree(lat: Lattice, cost: np.ndarray, source: int):
     """(dist, pred) of Dijkstra from ``source`` on the dense cost array of ``lat``'s graph."""
     return _dijkstra(cost, lat.nx, lat.dj, lat.di, source)
+
+
+def shortest_path(lat: Lattice, cost: np.ndarray, source: int, target: int, lambda_min: float):
+    """(dist, pred) of A* from ``source`` to ``target``: pred leads from the target back to the source.
+
+    ``lambda_min`` is a lower bound of every eigenvalue of G on the lattice (the heuristic's scale is its
+    square root); 0 gives Dijkstra stopped at the target."""
+    return _search(cost, lat.nx, lat.dj, lat.di, source, target, lat.hx, lat.hy, math.sqrt(max(lambda_min, 0.0)))
 
 
 def node_chain(pred: np.ndarray, s: int, t: int) -> np.ndarray:

@@ -25,7 +25,8 @@ from ..metric.model import MetricNet, ModelConfig
 from ..world.geometry import polyline_clearance
 from ..world.scene import Scene, default_scene
 from .train_config import RECIPES, TrainConfig, recipe_config
-from .train_data import negative_paths, perturb, positive_paths, project_out, supervision_points
+from .train_data import (negative_paths, perturb, positive_paths, project_out, supervision_points,
+                         training_pool)
 
 # ---------------------------------------------------------------------------- loss
 def gate_balance(params: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -178,8 +179,40 @@ class TrainResult:
     meta: dict[str, Any]
 
 
+def _pool_data(cfg: TrainConfig, scenes: list[Scene], rng: np.random.Generator, bar) -> list[tuple]:
+    """(scene, positives, negatives) for every training scene (A* positives are the slow part)."""
+    data = []
+    for sc in scenes:
+        data.append((sc, positive_paths(sc, rng, cfg), negative_paths(sc, rng, cfg)))
+        if bar is not None:
+            bar.update(1)
+    return data
+
+
+def _step(objectives, data, picks, rng, cfg, use_sup):
+    """The loss of one optimiser step: the mean over the picked scenes of their losses, fresh noise and
+    supervision points for each; with the per-scene terms averaged for the history."""
+    losses, infos, pen_raw, pen_used = [], [], [], []
+    for i in picks:
+        sc, pos, neg = data[i]
+        p_noisy = perturb(pos, rng, cfg)
+        pen_raw.append(penetrating_fraction(p_noisy, sc.obstacles))
+        if cfg.project:
+            p_noisy = project_out(p_noisy, sc.obstacles, cfg.project_margin, cfg.relative)
+        pen_used.append(penetrating_fraction(p_noisy, sc.obstacles) if cfg.project else pen_raw[-1])
+        n_noisy = perturb(neg, rng, cfg) if cfg.noise_negatives else neg
+        sup = supervision_points(sc, rng, cfg) if use_sup else None
+        loss, info = objectives[i](p_noisy, n_noisy, sup)
+        losses.append(loss)
+        infos.append(info)
+    info = {k: float(np.mean([d[k] for d in infos])) for k in infos[0]}
+    info["loss"] = float(np.mean([d["loss"] for d in infos]))
+    return torch.stack(losses).mean(), info, float(np.mean(pen_raw)), float(np.mean(pen_used))
+
+
 def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = None) -> TrainResult:
-    """Train a fresh model under ``cfg`` on ``scene`` (default: the paper's training scene)."""
+    """Train a fresh model under ``cfg``: on ``scene`` (default: the paper's training scene) when
+    ``cfg.pool`` is 0, else on the paper's scene plus ``cfg.pool`` random ones (``training_pool``)."""
     t0 = time.perf_counter()
     scene = scene or default_scene()
     if cfg.threads:
@@ -187,23 +220,30 @@ def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = 
     prev_det = torch.are_deterministic_algorithms_enabled()
     if cfg.deterministic:
         torch.use_deterministic_algorithms(True, warn_only=True)
+    bar = None
     try:
         torch.manual_seed(cfg.seed)
         rng = np.random.default_rng(cfg.seed)
-        # float64: with |eigenvalues of H| up to h_max = 20, G's condition number reaches e^40 and
+        # float64: with |eigenvalues of H| up to h_max, G's condition number reaches e^(2 h_max) and
         # the quadratic form d^T G d loses all precision (even its sign) in float32.
         model = MetricNet(ModelConfig.from_dict({**ModelConfig().to_dict(), **cfg.model})).double()
         model.train()
-        pos = positive_paths(scene, rng, cfg)
-        neg = negative_paths(scene, rng, cfg)
+        show = _progress_enabled(progress)
+        scenes = training_pool(cfg, rng) if cfg.pool else [scene]
+        if show and cfg.pool:
+            from tqdm import tqdm
+            bar = tqdm(total=len(scenes), desc=f"data[{cfg.recipe} s{cfg.seed}]", unit="scene", dynamic_ncols=True)
+        data = _pool_data(cfg, scenes, rng, bar)
+        if bar is not None:
+            bar.close()
+            bar = None
         t_data = time.perf_counter() - t0
-        objective = Objective(model, scene, cfg)
+        objectives = [Objective(model, sc, cfg) for sc in scenes]
         use_sup = cfg.barrier_weight > 0 or cfg.free_weight > 0
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
         history: list[dict[str, Any]] = []
         total = cfg.total_epochs()
-        bar = None
-        if _progress_enabled(progress):
+        if show:
             from tqdm import tqdm
             bar = tqdm(total=total, desc=f"train[{cfg.recipe} s{cfg.seed}]", unit="ep", dynamic_ncols=True)
         epoch = 0
@@ -214,29 +254,20 @@ def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = 
                     p.requires_grad_(False)
             for _ in range(cfg.epochs_per_stage):
                 epoch += 1
-                p_noisy = perturb(pos, rng, cfg)
-                pen_raw = penetrating_fraction(p_noisy, scene.obstacles)
-                if cfg.project:
-                    p_noisy = project_out(p_noisy, scene.obstacles, cfg.project_margin)
-                n_noisy = perturb(neg, rng, cfg) if cfg.noise_negatives else neg
-                sup = supervision_points(scene, rng, cfg) if use_sup else None
-                loss, info = objective(p_noisy, n_noisy, sup)
+                picks = (rng.choice(len(data), size=min(cfg.scenes_per_step, len(data)), replace=False)
+                         if cfg.pool else [0])
+                loss, info, pen_raw, pen_used = _step(objectives, data, picks, rng, cfg, use_sup)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 gnorm = torch.nn.utils.clip_grad_norm_([p for p in model.parameters() if p.requires_grad],
                                                        cfg.grad_clip)
                 opt.step()
-                row = {"epoch": epoch, "stage": stage, **info, "grad_norm": float(gnorm),
-                       "pos_penetrating": pen_raw,
-                       "pos_penetrating_used": penetrating_fraction(p_noisy, scene.obstacles) if cfg.project
-                       else pen_raw}
-                history.append(row)
+                history.append({"epoch": epoch, "stage": stage, **info, "grad_norm": float(gnorm),
+                                "pos_penetrating": pen_raw, "pos_penetrating_used": pen_used})
                 if bar is not None:
                     bar.set_postfix_str(f"stage {stage} ep {epoch} loss {info['loss']:.4g} "
                                         f"L+ {info['L_pos']:.3g} L- {info['L_neg']:.3g}", refresh=False)
                     bar.update(1)
-        if bar is not None:
-            bar.close()
         for p in model.parameters():
             p.requires_grad_(True)
         model.eval()
@@ -249,10 +280,12 @@ def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = 
             "final": {k: last[k] for k in last if k not in ("epoch", "stage")},
             "wall_time_s": round(wall, 2), "data_time_s": round(t_data, 2),
             "torch_version": torch.__version__, "threads": torch.get_num_threads(),
-            "train_config": cfg.to_dict(), "scene": scene.to_dict(),
+            "train_config": cfg.to_dict(), "scene": scene.to_dict(), "training_scenes": len(scenes),
         }
         return TrainResult(model, history, meta)
     finally:
+        if bar is not None:
+            bar.close()
         if cfg.deterministic:
             torch.use_deterministic_algorithms(prev_det)
 

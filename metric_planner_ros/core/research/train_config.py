@@ -5,9 +5,14 @@
   waypoints, white noise 0.05 redrawn each epoch, loss mean L+ / (mean L- + 0.1) + 0.01 gate
   balance, Adam 3e-3, clip 10, 3 x 200 epochs staircase curriculum, Encoder and Router body
   frozen from stage 2.  The only addition is the H bound the core always applies.
-* ``default`` our recipe: the same data budget, optimiser and curriculum, with the fixes of
-  docs/TRAINING.md (smooth perturbations projected out of the discs, a log-ratio loss with a
-  target, direct supervision of the barrier and of a near-identity metric away from obstacles).
+* ``single``  issue 3's recipe on the paper's single scene: the same data budget, optimiser and
+  curriculum, with the fixes of docs/TRAINING.md (smooth perturbations projected out of the discs,
+  a log-ratio loss with a target, direct supervision of the barrier and of a near-identity metric
+  away from obstacles).
+* ``default`` issue 10's recipe (docs/TRAINING.md): the invariant model (local features, a local
+  goal term, log-amplitudes up to h_max = 40) trained on a distribution of scenes (the paper's
+  scene plus 48 random ones, 4 per step, fresh noise and supervision points every step), with
+  margins, depths and supervision bands in units of each disc's radius.
 """
 from __future__ import annotations
 
@@ -15,7 +20,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 from ..metric.model import strict_from_dict
 
-RECIPES = ("paper", "default")
+RECIPES = ("paper", "single", "default")
 
 
 # ---------------------------------------------------------------------------- configuration
@@ -61,7 +66,15 @@ class TrainConfig:
     free_margin: float = 0.1
     free_tol: float = 0.05
     neg_eig_tol: float = 0.05           # lambda_min(H) >= -neg_eig_tol at every supervision point
-    n_sup: int = 2048                   # supervision points per epoch
+    n_sup: int = 2048                   # supervision points per epoch (per scene of a step)
+    # a distribution of training scenes (issue 10); pool = 0: the paper's single training scene
+    pool: int = 0                       # random training scenes beside the paper's one
+    scenes_per_step: int = 1            # scenes of the pool in each optimiser step (a fresh draw every step)
+    pool_discs: tuple = (1, 8)          # discs per random scene
+    pool_radius: tuple = (0.08, 0.6)    # radius range (log-uniform)
+    pool_clusters: float = 0.3          # fraction of random scenes with a chain of overlapping discs (walls)
+    relative: bool = False              # margins, depths and supervision bands in units of each disc's radius
+    free_band: float = 0.3              # width of the free-space annuli round each disc (x r when relative)
     # model
     model: dict = field(default_factory=dict)   # ModelConfig overrides (ablations)
     # misc
@@ -83,13 +96,25 @@ def recipe_config(name: str, **overrides) -> TrainConfig:
     """The named recipe (``paper`` or ``default``) with optional field overrides."""
     if name == "paper":
         cfg = TrainConfig(recipe="paper")
-    elif name == "default":
+    elif name == "single":
         cfg = TrainConfig(
-            recipe="default",
+            recipe="single",
             pos_margin=0.02, neg_min_depth=0.05,
             noise_kind="smooth", project=True, project_margin=0.01,
             loss="logratio", sep_target=1e4, pos_weight=1.0,
             barrier_weight=1.0, free_weight=1.0,
+        )
+    elif name == "default":
+        cfg = TrainConfig(
+            recipe="default",
+            stages=1, epochs_per_stage=600, freeze_from_stage=0,
+            n_pos=8, n_neg=16, pool=48, scenes_per_step=4, relative=True,
+            pos_margin=0.1, neg_min_depth=0.05,
+            noise_kind="smooth", project=True, project_margin=0.1,
+            loss="logratio", sep_target=1e5, pos_weight=1.0,
+            barrier_weight=1.0, inner_frac=0.95, inner_target=36.0, rim_target=20.0,
+            free_weight=1.0, free_margin=0.1, free_tol=0.05, n_sup=1024,
+            model={"features": "local", "goal": "local", "amplitude": "exp", "h_max": 40.0},
         )
     else:
         raise ValueError(f"unknown recipe {name!r}; known: {', '.join(RECIPES)}")

@@ -14,6 +14,13 @@ from ..world.scene import Scene
 from .train_config import TrainConfig
 
 # ---------------------------------------------------------------------------- data: A* positives
+def grown(discs: np.ndarray, cfg: TrainConfig, margin: float) -> np.ndarray:
+    """Discs grown by ``margin`` (negative: shrunk), in metres or, with ``cfg.relative``, in units of each radius."""
+    d = np.array(discs, dtype=float).reshape(-1, 3)
+    d[:, 2] = d[:, 2] * (1.0 + margin) if cfg.relative else d[:, 2] + margin
+    return d
+
+
 def _grid_edges(scene: Scene, n: int, margin: float):
     """Lattice nodes and 16-neighbour edges whose segment keeps ``margin`` from every disc."""
     xmin, xmax, ymin, ymax = scene.bounds
@@ -76,7 +83,8 @@ def positive_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> 
     Paths are resampled to ``waypoints`` points by arc length and must keep clearance
     > pos_margin (or > 0 when the margin is 0) and be at most pos_max_ratio x the shortest one.
     """
-    nodes, src, dst = _grid_edges(scene, cfg.astar_grid, cfg.pos_margin)
+    nodes, src, dst = _grid_edges(scene.with_(obstacles=grown(scene.obstacles, cfg, cfg.pos_margin)),
+                                  cfg.astar_grid, 0.0)
     order = np.argsort(src, kind="stable")
     src, dst = src[order], dst[order]
     w = np.hypot(*(nodes[dst] - nodes[src]).T)
@@ -87,7 +95,8 @@ def positive_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> 
     shortest = _astar(nodes, adj, lambda a, b: 1.0, s, t)
     base_len = polyline_length(np.vstack([scene.start, nodes[shortest], scene.goal]))
     xmin, xmax, ymin, ymax = scene.bounds
-    need = max(cfg.pos_margin, 0.0)
+    via_clear = grown(scene.obstacles, cfg, max(cfg.pos_margin, 0.0))
+    path_clear = grown(scene.obstacles, cfg, max(0.5 * cfg.pos_margin, 0.0))
     out, tries = [], 0
     while len(out) < cfg.n_pos:
         tries += 1
@@ -113,7 +122,7 @@ def positive_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> 
         if len(out) % 2 == 1:  # via-point
             while True:
                 v = rng.uniform([-1.2, -1.2], [1.2, 1.2])
-                if segments_clearance(v[None], v[None], scene.obstacles)[0] > need + 0.05:
+                if segments_clearance(v[None], v[None], via_clear)[0] > 0.05:
                     break
             vnode = _nearest_free_node(nodes, src, v)
             a = _astar(nodes, adj, weight, s, vnode)
@@ -127,7 +136,7 @@ def positive_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> 
         if polyline_length(poly) > cfg.pos_max_ratio * base_len:
             continue
         path = resample_polyline(poly, cfg.waypoints)
-        if polyline_clearance(path, scene.obstacles) <= max(0.5 * cfg.pos_margin, 0.0):
+        if polyline_clearance(path, path_clear) <= 0.0:
             continue
         if any(np.mean(np.hypot(*(path - q).T)) < 0.01 for q in out):
             continue  # a duplicate of an earlier path
@@ -140,10 +149,11 @@ def negative_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> 
 
     Each candidate is a polyline start -> 1..3 random via-points -> goal (a via-point is drawn
     inside a random disc with probability 1/2, else uniformly in [-1.2, 1.2]^2), resampled to
-    ``waypoints``; kept when its clearance is < -neg_min_depth (penetrating).
+    ``waypoints``; kept when it penetrates a disc deeper than neg_min_depth.
     """
     out = []
     obs = scene.obstacles
+    deep = grown(obs, cfg, -cfg.neg_min_depth)
     tries = 0
     while len(out) < cfg.n_neg:
         tries += 1
@@ -160,7 +170,7 @@ def negative_paths(scene: Scene, rng: np.random.Generator, cfg: TrainConfig) -> 
                 vias.append(rng.uniform(-1.2, 1.2, 2).tolist())
         poly = np.vstack([scene.start, np.array(vias), scene.goal])
         path = resample_polyline(poly, cfg.waypoints)
-        if polyline_clearance(path, obs) < -cfg.neg_min_depth:
+        if polyline_clearance(path, deep) < 0.0:
             out.append(path)
     return np.stack(out)
 
@@ -188,15 +198,17 @@ def perturb(paths: np.ndarray, rng: np.random.Generator, cfg: TrainConfig) -> np
     return paths + d
 
 
-def project_out(paths: np.ndarray, discs: np.ndarray, margin: float) -> np.ndarray:
-    """Move waypoints that lie within ``margin`` of a rim (or inside) radially to r + margin."""
+def project_out(paths: np.ndarray, discs: np.ndarray, margin: float, relative: bool = False) -> np.ndarray:
+    """Move waypoints that lie within ``margin`` of a rim (or inside) radially to r + margin (r (1 + margin)
+    when ``relative``)."""
     p = paths.copy()
     for x, y, r in discs:
         v = p - np.array([x, y])
         rho = np.hypot(v[..., 0], v[..., 1])
-        bad = rho < r + margin
+        out = r * (1.0 + margin) if relative else r + margin
+        bad = rho < out
         if np.any(bad):
-            scale = (r + margin) / np.maximum(rho[bad], 1e-9)
+            scale = out / np.maximum(rho[bad], 1e-9)
             p[bad] = np.array([x, y]) + v[bad] * scale[:, None]
     return p
 
@@ -222,7 +234,8 @@ def supervision_points(scene: Scene, rng: np.random.Generator, cfg: TrainConfig)
                 pts.append(np.array([x, y]) + rho[:, None] * u)
                 nrm.append(u)
                 kind.append(np.full(per, k))
-            rho = rng.uniform(r + cfg.free_margin, r + cfg.free_margin + 0.3, per)
+            unit = r if cfg.relative else 1.0
+            rho = rng.uniform(r + cfg.free_margin * unit, r + (cfg.free_margin + cfg.free_band) * unit, per)
             ang = rng.uniform(0, 2 * math.pi, per)
             u = np.stack([np.cos(ang), np.sin(ang)], -1)
             pts.append(np.array([x, y]) + rho[:, None] * u)
@@ -235,9 +248,48 @@ def supervision_points(scene: Scene, rng: np.random.Generator, cfg: TrainConfig)
     kind.append(np.full(len(q), 2))
     pts, nrm, kind = np.concatenate(pts), np.concatenate(nrm), np.concatenate(kind)
     if len(obs):
+        # free points keep free_margin from every rim (in units of that disc's radius when relative)
         dist = np.min(np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1])
-                      - obs[None, :, 2], 1)
-        keep = (kind != 2) | (dist >= cfg.free_margin)
+                      - grown(obs, cfg, cfg.free_margin)[None, :, 2], 1)
+        keep = (kind != 2) | (dist >= 0.0)
         # rim/inner points that fall inside another disc keep their own disc's normal (harmless)
         pts, nrm, kind = pts[keep], nrm[keep], kind[keep]
     return pts, nrm, kind
+
+
+# ---------------------------------------------------------------------------- the training distribution
+POOL_BOUNDS = (-1.5, 1.5, -1.5, 1.5)
+
+
+def _random_discs(rng: np.random.Generator, cfg: TrainConfig) -> np.ndarray:
+    """0-8 discs with log-uniform radii, centres uniform in [-1.2, 1.2]^2; with probability pool_clusters,
+    one of them replaced by a chain of 3-8 overlapping discs along a random line (a wall)."""
+    k = int(rng.integers(cfg.pool_discs[0], cfg.pool_discs[1] + 1))
+    lo, hi = (math.log(v) for v in cfg.pool_radius)
+    discs = [[*rng.uniform(-1.2, 1.2, 2), math.exp(rng.uniform(lo, hi))] for _ in range(k)]
+    if k and rng.random() < cfg.pool_clusters:
+        discs.pop()
+        m = int(rng.integers(3, 9))
+        r = math.exp(rng.uniform(lo, min(hi, math.log(0.3))))
+        c0, ang = rng.uniform(-1.0, 1.0, 2), rng.uniform(0, 2 * math.pi)
+        step = r * rng.uniform(0.6, 1.6)                  # rim-to-rim overlap or a small gap
+        discs += [[*(c0 + i * step * np.array([math.cos(ang), math.sin(ang)])), r] for i in range(m)]
+    return np.array(discs, dtype=float).reshape(-1, 3).round(4)
+
+
+def training_pool(cfg: TrainConfig, rng: np.random.Generator) -> list[Scene]:
+    """The paper's training scene, then ``cfg.pool`` random scenes on its 3 x 3 map: random discs
+    (``_random_discs``), a start and a goal anywhere at least 0.8 apart and 0.05 from every rim; only
+    scenes with a collision-free path (exact) are kept."""
+    from ..world.exact import shortest_path
+    from ..world.scene import default_scene
+    scenes = [default_scene()]
+    while len(scenes) < cfg.pool + 1:
+        discs = _random_discs(rng, cfg)
+        s, g = rng.uniform(-1.4, 1.4, 2).round(4), rng.uniform(-1.4, 1.4, 2).round(4)
+        if math.dist(s, g) < 0.8 or any(segments_clearance(p[None], p[None], discs)[0] < 0.05 for p in (s, g)):
+            continue
+        if not math.isfinite(shortest_path(s, g, discs, POOL_BOUNDS)[0]):
+            continue
+        scenes.append(Scene(name=f"pool_{len(scenes):03d}", bounds=POOL_BOUNDS, start=s, goal=g, obstacles=discs))
+    return scenes
