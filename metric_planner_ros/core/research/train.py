@@ -243,6 +243,8 @@ def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = 
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
         history: list[dict[str, Any]] = []
         total = cfg.total_epochs()
+        if cfg.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {cfg.lr_schedule!r}")
         if show:
             from tqdm import tqdm
             bar = tqdm(total=total, desc=f"train[{cfg.recipe} s{cfg.seed}]", unit="ep", dynamic_ncols=True)
@@ -254,6 +256,9 @@ def train(cfg: TrainConfig, scene: Scene | None = None, progress: bool | None = 
                     p.requires_grad_(False)
             for _ in range(cfg.epochs_per_stage):
                 epoch += 1
+                if cfg.lr_schedule == "cosine":
+                    for group in opt.param_groups:
+                        group["lr"] = cfg.lr * 0.5 * (1.0 + math.cos(math.pi * (epoch - 1) / total))
                 picks = (rng.choice(len(data), size=min(cfg.scenes_per_step, len(data)), replace=False)
                          if cfg.pool else [0])
                 loss, info, pen_raw, pen_used = _step(objectives, data, picks, rng, cfg, use_sup)

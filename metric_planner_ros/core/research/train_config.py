@@ -33,6 +33,7 @@ class TrainConfig:
     epochs_per_stage: int = 200
     stages: int = 3
     lr: float = 3e-3
+    lr_schedule: str = "constant"       # "constant" (paper) or "cosine" (to 0 over the run: a stable last step)
     grad_clip: float = 10.0
     freeze_from_stage: int = 2          # Encoder + Router body frozen from this stage on (0 = never)
     # data

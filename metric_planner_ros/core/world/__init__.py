@@ -1,4 +1,5 @@
-"""Stage 1, the world: scenes (discs, start, goal, bounds), exact disc geometry, the exact shortest path.
+"""Stage 1, the world: scenes (discs, start, goal, bounds), occupancy maps (map_server files, OccupancyGrid
+arrays), their decomposition into discs, exact geometry against discs and grid cells, the exact shortest path.
 
-Imports nothing of the package above it (metric, plan, research); numpy, scipy and PyYAML only.
+Imports nothing of the package above it (metric, plan, research); numpy, scipy, PyYAML and Pillow only.
 """
