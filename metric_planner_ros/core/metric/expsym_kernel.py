@@ -55,16 +55,20 @@ _bounded_expsym_exact = _make_bounded_expsym(math.exp, False)
 def lattice_metric(hc, perm, h_max, h_out, gxx, gxy, gyy, starts, ends, live):
     """Bound the unbounded H rows hc (3, P), given in tile order, into h_out[perm] (float64) and write
     G = ExpSym(H) there (gxx, gxy, gyy): the lattice stage of the planner, in one pass. Blocks
-    [starts[b], ends[b]) that are not ``live`` hold H = 0 exactly: G = I is written without computing it."""
+    [starts[b], ends[b]) that are not ``live`` hold H = 0 exactly: G = I is written without computing it.
+    Returns the smallest eigenvalue of H over the lattice (G's is its exp: the A* heuristic's bound)."""
     P = perm.shape[0]
     tmp = np.empty((6, P))
     inv2 = 1.0 / (h_max * h_max)
+    lo = 0.0
     for b in range(starts.shape[0]):
         if live[b]:
             for i in range(starts[b], ends[b]):
                 (tmp[0, i], tmp[1, i], tmp[2, i],
                  tmp[3, i], tmp[4, i], tmp[5, i]) = _bounded_expsym_fast(np.float64(hc[0, i]), np.float64(hc[1, i]),
                                                                           np.float64(hc[2, i]), inv2)
+                a, c = tmp[0, i], tmp[2, i]
+                lo = min(lo, 0.5 * (a + c) - math.sqrt(0.25 * (a - c) * (a - c) + tmp[1, i] * tmp[1, i]))
         else:
             for i in range(starts[b], ends[b]):
                 tmp[0, i], tmp[1, i], tmp[2, i], tmp[3, i], tmp[4, i], tmp[5, i] = 0.0, 0.0, 0.0, 1.0, 0.0, 1.0
@@ -76,6 +80,7 @@ def lattice_metric(hc, perm, h_max, h_out, gxx, gxy, gyy, starts, ends, live):
         gxx[j] = tmp[3, i]
         gxy[j] = tmp[4, i]
         gyy[j] = tmp[5, i]
+    return lo
 
 
 @njit

@@ -55,11 +55,10 @@ def keypoint_features(obstacles, goal, kind: str = "absolute") -> np.ndarray:
 def neighbour_sums(obs: np.ndarray) -> np.ndarray:
     """Per disc (N, 4): Σ wⱼ, Σ wⱼ λⱼ, Σ wⱼ², Σ wⱼ gⱼ over the other discs (see the module docstring)."""
     n = len(obs)
-    out = np.zeros((n, 4))
     if n < 2:
-        return out
-    if n <= _BRUTE_FORCE:
-        rows, cols = np.nonzero(~np.eye(n, dtype=bool))
+        return np.zeros((n, 4))
+    if n <= _BRUTE_FORCE:           # every ordered pair: rows k, columns j
+        rows, cols = np.divmod(np.arange(n * n), n)
     else:
         from scipy.spatial import cKDTree
         # a disc j can weigh on disc k only when |c_j - c_k| < r_k (1 + GAP_REACH) + r_j
@@ -67,13 +66,9 @@ def neighbour_sums(obs: np.ndarray) -> np.ndarray:
         lists = cKDTree(obs[:, :2]).query_ball_point(obs[:, :2], reach)
         rows = np.repeat(np.arange(n), [len(c) for c in lists])
         cols = np.concatenate([np.asarray(c, dtype=np.intp) for c in lists])
-        keep = rows != cols
-        rows, cols = rows[keep], cols[keep]
     r = obs[rows, 2]
     d = np.hypot(obs[cols, 0] - obs[rows, 0], obs[cols, 1] - obs[rows, 1])
     g = np.maximum((d - obs[cols, 2] - r) / r, GAP_MIN)
-    w = np.maximum(np.exp(-g) - np.exp(-GAP_REACH), 0.0)
+    w = np.where(rows != cols, np.maximum(np.exp(-g) - np.exp(-GAP_REACH), 0.0), 0.0)   # not its own neighbour
     lam = np.clip(np.log(obs[cols, 2] / r), -LOG_RATIO_CLIP, LOG_RATIO_CLIP)
-    for c, v in enumerate((w, w * lam, w * w, w * g)):
-        out[:, c] = np.bincount(rows, weights=v, minlength=n)
-    return out
+    return np.stack([np.bincount(rows, weights=v, minlength=n) for v in (w, w * lam, w * w, w * g)], -1)

@@ -14,6 +14,7 @@ Two implementations of the metric exist, and only two:
 from __future__ import annotations
 
 import copy
+import math
 import os
 
 import numpy as np
@@ -92,7 +93,8 @@ class MetricField:
         return self._router(obstacles, goal) if self.compiled else None
 
     def lattice(self, tables: SceneTables | None, obstacles, goal, points: np.ndarray, tiles):
-        """Bounded H (P,3) and G = (gxx, gxy, gyy) at lattice points (P,2), float64.
+        """Bounded H (P,3), G = (gxx, gxy, gyy) at lattice points (P,2), float64, and a lower bound of G's
+        eigenvalues over them.
 
         ``tiles`` = (perm, ranges, points[perm]) of ``composer_kernel.lattice_tiles`` (compiled path:
         the Composer runs in float32 tile by tile with the cut-off ``FIELD_CUTOFF``)."""
@@ -103,12 +105,19 @@ class MetricField:
             h = np.empty((P, 3))
             gxx, gxy, gyy = np.empty(P), np.empty(P), np.empty(P)
             starts, ends = (np.array(v, dtype=np.int64) for v in zip(*ranges))
-            lattice_metric(hc, perm, self.h_max, h, gxx, gxy, gyy, starts, ends, live)
-            return h, gxx, gxy, gyy
+            h_min = lattice_metric(hc, perm, self.h_max, h, gxx, gxy, gyy, starts, ends, live)
+            return h, gxx, gxy, gyy, math.exp(h_min) * (1.0 - 1e-9)
         with torch.no_grad():
             h = self._model32.lie_field(torch.tensor(obstacles).float(), torch.tensor(goal).float(),
                                         torch.as_tensor(points).float()).double()
-            return (h.numpy(), *self.metric_components(h))
+            return (h.numpy(), *self.metric_components(h), self.eigen_floor(h))
+
+    @staticmethod
+    def eigen_floor(h: torch.Tensor) -> float:
+        """A lower bound of the eigenvalues of G = ExpSym(H) for bounded H components (P,3)."""
+        a, b, c = h.unbind(-1)
+        lo = 0.5 * (a + c) - torch.sqrt(0.25 * (a - c) ** 2 + b * b)
+        return math.exp(min(float(lo.min()), 0.0)) * (1.0 - 1e-9) if len(lo) else 1.0
 
     @staticmethod
     def metric_components(h: torch.Tensor):

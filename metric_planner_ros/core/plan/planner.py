@@ -59,6 +59,8 @@ _OPTION_RULES = {   # option -> (check, what a valid value is)
                         and 0 <= v <= 100, "a number in [0, 100] (0: off)"),
     "max_lattice_points": (lambda v: isinstance(v, int) and not isinstance(v, bool) and 121 <= v <= 10 ** 8,
                            "an int in [121, 1e8]"),
+    "refine_points": (lambda v: isinstance(v, int) and not isinstance(v, bool) and 8 <= v <= 4096,
+                      "an int in [8, 4096]"),
 }
 
 
@@ -83,13 +85,14 @@ class MetricPlanner:
             p.requires_grad_(False)
         self.meta = dict(meta or {})
         self.grid_size, self.neighbourhood, self.guard, self.guard_margin = 101, 16, True, 0.002
-        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 10, 0.01, 8
+        self.robot_radius, self.refine, self.refine_iters, self.cost_step, self.cache_size = 0.0, True, 15, 0.01, 8
         self.field_resolution = "node"
         self.search_stride = 2        # search graph on every 2nd lattice node; edge midpoints on the lattice
         self.backend = "auto"
         self.resolution = None        # lattice spacing (m); None: the longer side has grid_size lattice points
-        self.disc_resolution = 0.0    # > 0: the lattice spacing is at most (smallest radius) / disc_resolution
+        self.disc_resolution = 3.0    # > 0: the lattice spacing is at most (smallest radius) / disc_resolution
         self.max_lattice_points = 2049 * 2049
+        self.refine_points = 64       # the smoother resamples the grid path to at most this many points
         self.field = MetricField(self.model)
         self._lattices: dict[tuple, Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
@@ -220,16 +223,15 @@ class MetricPlanner:
         half = self.search_stride == 2 or self.field_resolution == "half"
         pts = lat.half_points if half else lat.nodes
         tables = self.field.tables(scene.obstacles, goal)
-        h, gxx, gxy, gyy = self.field.lattice(tables, scene.obstacles, goal, pts, lat.tiles(half, TILE))
-        if not half:
+        h, gxx, gxy, gyy, lambda_min = self.field.lattice(tables, scene.obstacles, goal, pts, lat.tiles(half, TILE))
+        if not half:       # midpoints: the mean of their nodes' H (whose eigenvalues are no smaller)
             h = lat.node_to_half(h)
             gxx, gxy, gyy = self.field.metric_components(torch.as_tensor(h))
         t1 = time.perf_counter()
         discs = inflate(scene.obstacles, self.robot_radius)
         removed = guarded_edges(lat, discs, self.guard_margin) if self.guard and len(discs) else no_edges_removed(lat)
-        graph = edge_costs(lat, gxx, gxy, gyy, removed)
         # every edge costs at least sqrt(lambda_min)|delta| (Simpson's samples are lattice points): A*'s bound
-        lambda_min = float(np.min(0.5 * (gxx + gyy) - np.hypot(0.5 * (gxx - gyy), gxy))) * (1.0 - 1e-9)
+        graph = edge_costs(lat, gxx, gxy, gyy, removed)
         t2 = time.perf_counter()
         prep = _Prepared(h, graph, (t1 - t0) * 1e3, (t2 - t1) * 1e3, tables, lambda_min)
         self._cache[key] = prep
@@ -299,7 +301,7 @@ class MetricPlanner:
         t_clear = 0.0                                     # time of exact clearance checks (reported as verify)
         if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
             cand = smooth(lat, prep.h_half, grid_path, discs if self.guard else np.zeros((0, 3)), self.refine_iters,
-                          self.search_stride, self.guard_margin)
+                          self.search_stride, self.guard_margin, self.refine_points)
             if cand is not None:
                 t_c = time.perf_counter()
                 clear_c = polyline_clearance(cand, discs)

@@ -281,15 +281,15 @@ def value_grad(lat: Lattice, h_half: np.ndarray, p: np.ndarray, centres: np.ndar
 
 
 def smooth(lat: Lattice, h_half: np.ndarray, path: np.ndarray, discs: np.ndarray, iters: int, search_stride: int,
-           guard_margin: float) -> np.ndarray | None:
-    """Refine a grid path: resample it to 8-64 points (about one per lattice spacing) and minimise J over the
-    interior points with ``iters`` L-BFGS iterations; None if the result is not finite.
+           guard_margin: float, max_points: int = 64) -> np.ndarray | None:
+    """Refine a grid path: resample it to 8..max_points points (about one per lattice spacing) and minimise J
+    over the interior points with ``iters`` L-BFGS iterations; None if the result is not finite.
 
     ``discs`` are those the penalty keeps the path out of (empty without the guard), each grown by twice
     the margin plus the sag s²/(32 r) a half-segment of spacing s can have inside that circle; the
     caller verifies the result with exact geometry.
     """
-    n = min(max(len(path) * search_stride, 8), 64)
+    n = min(max(len(path) * search_stride, 8), max_points)
     init = resample_polyline(path, n)
     spacing = polyline_length(init) / (n - 1)
     r = discs[:, 2]

@@ -18,7 +18,9 @@ from pathlib import Path
 from .results_sections import PAPER_BATCH, build_markdown
 
 REPO = Path(__file__).resolve().parents[3]
-SUITES = ("paper", "stress", "random", "corridor", "validation", "train")
+SUITES = ("paper", "stress", "random", "corridor", "validation", "train",     # the paper's kinds
+          "anywhere", "rooms", "clicks", "gaps", "traps",                       # issue 10, test splits
+          "anywhere_val", "rooms_val", "gaps_val", "traps_val")                 # issue 10, validation splits
 
 # ---------------------------------------------------------------------------- stored runs
 RUN_RE = re.compile(r"^(?P<group>.+)_s(?P<seed>\d+)$")

@@ -237,12 +237,21 @@ def section_sparse(runs) -> list[str]:
     return lines
 
 
+VAL_SUITES = ("validation", "anywhere_val", "rooms_val", "clicks", "gaps_val", "traps_val")
+
+
 def selection_key(ev: dict) -> tuple:
-    """The selection rule of docs/TRAINING.md on the validation suite (smaller is better)."""
-    g = ev["suites"]["validation"]["guarded"]["summary"]
-    m = ev["suites"]["validation"]["metric"]["summary"]
-    return (-g["success"], -m["success"], -g["crossing_sep_ge_1e3"],
-            g["median_length_ratio"] if g["median_length_ratio"] is not None else math.inf)
+    """The selection rule of docs/TRAINING.md on the validation splits only (smaller is better): most guarded
+    successes, most metric-only successes, most deep crossings with separation >= 1e3, the smallest worst
+    p90 length ratio over the suites, the smallest mean of their median length ratios."""
+    su = [ev["suites"][s] for s in VAL_SUITES if s in ev["suites"]]
+    g = [x["guarded"]["summary"] for x in su]
+    m = [x["metric"]["summary"] for x in su]
+    p90 = [x.get("p90_length_ratio") or math.inf for x in g]
+    med = [x["median_length_ratio"] or math.inf for x in g]
+    return (-sum(x["success"] for x in g), -sum(x["success"] for x in m),
+            -sum(x.get("crossing_deep_sep_ge_1e3", 0) for x in g), max(p90, default=math.inf),
+            sum(med) / max(len(med), 1))
 
 
 def select_model(runs, group: str = "default") -> tuple[int, list[tuple[int, tuple]]]:

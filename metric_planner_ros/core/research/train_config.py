@@ -108,13 +108,13 @@ def recipe_config(name: str, **overrides) -> TrainConfig:
     elif name == "default":
         cfg = TrainConfig(
             recipe="default",
-            stages=1, epochs_per_stage=600, freeze_from_stage=0,
+            stages=1, epochs_per_stage=600, freeze_from_stage=0, lr_schedule="cosine",
             n_pos=8, n_neg=16, pool=48, scenes_per_step=4, relative=True,
-            pos_margin=0.1, neg_min_depth=0.05,
-            noise_kind="smooth", project=True, project_margin=0.1,
+            pos_margin=0.05, neg_min_depth=0.02,
+            noise_kind="smooth", project=True, project_margin=0.05,
             loss="logratio", sep_target=1e5, pos_weight=1.0,
-            barrier_weight=1.0, inner_frac=0.95, inner_target=36.0, rim_target=20.0,
-            free_weight=1.0, free_margin=0.1, free_tol=0.05, n_sup=1024,
+            barrier_weight=1.0, inner_frac=0.97, inner_target=36.0, rim_target=24.0,
+            free_weight=1.0, free_margin=0.05, free_tol=0.05, n_sup=1024,
             model={"features": "local", "goal": "local", "amplitude": "exp", "h_max": 40.0},
         )
     else:
