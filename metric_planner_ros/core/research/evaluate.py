@@ -17,7 +17,6 @@ Definitions (used everywhere in this project):
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import statistics
@@ -197,6 +196,8 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "crossing_deep_sep_ge_1e3": sum(1 for s in deep_sep if s >= 1e3),
         "min_crossing_deep_separation": min(deep_sep) if deep_sep else None,
         "empty_scenes": sum(1 for r in rows if r.get("empty", r["obstacles"] == 0)),
+        "max_empty_length_ratio": max((r["length_ratio"] for r in ok if r.get("empty", r["obstacles"] == 0)
+                                       and r["length_ratio"] is not None), default=None),
     }
 
 
