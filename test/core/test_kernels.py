@@ -411,3 +411,28 @@ def test_smoother_lowers_the_objective_and_keeps_the_endpoints():
     spacing = smoother.polyline_length(init) / (len(init) - 1)
     grown = radii + spacing ** 2 / (32 * radii)
     assert smoother.value_grad(lat, H, out, centres, grown)[0] < smoother.value_grad(lat, H, init, centres, grown)[0]
+
+
+@pytest.mark.parametrize("which", ["random invariant network", "shipped model"])
+def test_spatial_bins_change_nothing(which, monkeypatch):
+    # with many keypoints each block visits only those whose support can reach it: the sums are bit-identical
+    from metric_planner_ros.core.metric import composer_kernel
+    model = random_network(9, **INVARIANT) if which.startswith("random") else MetricPlanner.load().model
+    rng = np.random.default_rng(4)
+    obs = np.column_stack([rng.uniform(-10, 10, (120, 2)), rng.uniform(0.05, 0.6, 120)])
+    goal = np.array([3.0, -2.0])
+    tab = CompiledRouter(model)(obs, goal)
+    xs = np.linspace(-11, 11, 161)
+    gx, gy = np.meshgrid(xs, xs)
+    pts = np.stack([gx.ravel(), gy.ravel()], -1)
+    perm, ranges = lattice_tiles(161, 161, 16)
+    binned = compose_rows(tab, pts[perm], np.float32, ranges=ranges, cutoff=1e-9)
+    ptr, _ = tab.candidates(np.array([a for a, _ in ranges]), np.array([b for _, b in ranges]),
+                            pts[perm, 0], pts[perm, 1], math.log(1e-9))
+    monkeypatch.setattr(composer_kernel, "BIN_MIN_KEYPOINTS", 10 ** 9)
+    every = compose_rows(composer_kernel.SceneTables(tab.wg, tab.wo, tab.hp, tab.cg, tab.co, tab.blend, tab.keypoints,
+                                                     tab.goal, tab.reach), pts[perm], np.float32, ranges=ranges,
+                         cutoff=1e-9)
+    assert np.array_equal(binned, every)
+    if which == "shipped model" and model.cfg.goal == "local":   # a trained local model's supports are compact:
+        assert np.mean(np.diff(ptr)) < 0.2 * tab.K                # blocks visit few keypoints

@@ -24,13 +24,15 @@ import math
 
 import numpy as np
 
-from ..compile import njit_fast
+from ..compile import njit, njit_fast
 from .fexp import fexp
+
+BIN_MIN_KEYPOINTS = 16    # with more keypoints (and a cut-off), each block visits only those that can reach it
 
 
 @njit_fast
 def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, iso, cutoff_log, reach2, out,
-             live_block, eps_k, eps_d, one, two):
+             live_block, cand_ptr, cand_idx, eps_k, eps_d, one, two):
     """H components into out (3,P) for points (px, py), per block [starts[b], ends[b]).
 
     Tables per (keypoint k, slot s): wg/wo the signed goal-/keypoint-centred kernel weights
@@ -40,7 +42,8 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
     nearest point to its centre is below exp(cutoff_log) (cutoff_log = -inf: nothing skipped).
     ``live_block[b]`` tells whether any term was live on block b (else its H is exactly 0).
     ``reach2`` > 0: the last keypoint (the goal's) is windowed by (1 - d²/reach2)² within the reach (d the
-    distance to the goal) and skipped on blocks wholly beyond it.
+    distance to the goal) and skipped on blocks wholly beyond it. Block b visits only the keypoints
+    cand_idx[cand_ptr[b]:cand_ptr[b + 1]] (ascending; ``candidates``): a superset of those with a live term.
     """
     K, S = wg.shape
     B = 0
@@ -75,7 +78,8 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
         lbg = math.log(dgx * dgx + dgy * dgy + 1e-12)
         goal_out = reach2 > 0.0 and dgx * dgx + dgy * dgy >= reach2
         prepared = False            # the per-point goal terms, computed once a live term is found
-        for k in range(K):
+        for ci in range(cand_ptr[b], cand_ptr[b + 1]):
+            k = cand_idx[ci]
             if goal_out and k == K - 1:
                 continue
             xk, yk = kx[k], ky[k]
@@ -161,6 +165,76 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
             out[2, a0 + j] = hc[j] if prepared else 0.0
 
 
+@njit
+def _candidates(starts, ends, px, py, kx, ky, r2, goal_idx, g2, gx0, gy0, cell, x0, y0, nbx, nby, bin_ptr, bin_idx):
+    """Per block, the keypoints whose support can reach it, ascending, as CSR (cand_ptr, cand_idx): those whose
+    keypoint-centred support (squared radius r2[k] round (kx, ky)) meets the block's bounding box, found in the
+    uniform bins of side ``cell`` >= every support radius, and those of ``goal_idx`` whose goal-centred support
+    (g2, round the goal) meets it."""
+    K = kx.shape[0]
+    nb = starts.shape[0]
+    ptr = np.zeros(nb + 1, dtype=np.int64)
+    out = np.empty(max(16, 4 * nb), dtype=np.int64)
+    buf = np.empty(K, dtype=np.int64)
+    stamp = np.full(K, -1, dtype=np.int64)
+    gmax = 0.0
+    for i in range(goal_idx.shape[0]):
+        gmax = max(gmax, g2[i])
+    n_out = 0
+    for b in range(nb):
+        a0, a1 = starts[b], ends[b]
+        xlo, xhi, ylo, yhi = px[a0], px[a0], py[a0], py[a0]
+        for j in range(a0, a1):
+            xlo = min(xlo, px[j])
+            xhi = max(xhi, px[j])
+            ylo = min(ylo, py[j])
+            yhi = max(yhi, py[j])
+        c = 0
+        i0 = max(0, int(math.floor((xlo - x0) / cell)) - 1)
+        i1 = min(nbx - 1, int(math.floor((xhi - x0) / cell)) + 1)
+        j0 = max(0, int(math.floor((ylo - y0) / cell)) - 1)
+        j1 = min(nby - 1, int(math.floor((yhi - y0) / cell)) + 1)
+        for bj in range(j0, j1 + 1):
+            for bi in range(i0, i1 + 1):
+                q = bj * nbx + bi
+                for e in range(bin_ptr[q], bin_ptr[q + 1]):
+                    k = bin_idx[e]
+                    dx = max(max(xlo - kx[k], kx[k] - xhi), 0.0)
+                    dy = max(max(ylo - ky[k], ky[k] - yhi), 0.0)
+                    if dx * dx + dy * dy < r2[k] and stamp[k] != b:
+                        stamp[k] = b
+                        buf[c] = k
+                        c += 1
+        dgx = max(max(xlo - gx0, gx0 - xhi), 0.0)
+        dgy = max(max(ylo - gy0, gy0 - yhi), 0.0)
+        dg = dgx * dgx + dgy * dgy
+        if dg < gmax:
+            for i in range(goal_idx.shape[0]):
+                k = goal_idx[i]
+                if dg < g2[i] and stamp[k] != b:
+                    stamp[k] = b
+                    buf[c] = k
+                    c += 1
+        if n_out + c > out.shape[0]:
+            grown = np.empty(2 * (n_out + c), dtype=np.int64)
+            grown[:n_out] = out[:n_out]
+            out = grown
+        out[n_out:n_out + c] = np.sort(buf[:c])
+        n_out += c
+        ptr[b + 1] = n_out
+    return ptr, out[:n_out].copy()
+
+
+def _support2(w, c, hp, cutoff_log):
+    """Squared radius beyond which every term exp(ln|w| - exp(hp ln(d^2 + 1e-12) + c)) of a row is below
+    exp(cutoff_log): per row, the max over its terms (0 when none can be live); a relative margin keeps
+    it a superset of the kernel's own test in float32."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a = np.log(np.abs(w)) - cutoff_log                         # > 0: the term can be live somewhere
+        r2 = np.where(a > 0, np.exp((np.log(np.where(a > 0, a, 1.0)) - c) / hp), 0.0)
+    return np.max(r2, axis=1) * (1.0 + 1e-4) + 1e-9 if r2.size else np.zeros(len(w))
+
+
 class SceneTables:
     """A scene's per-(keypoint, slot) Composer tables (float64), obstacles first, the goal keypoint last.
 
@@ -177,6 +251,36 @@ class SceneTables:
         self.reach = float(reach)     # > 0: the goal keypoint's window (model.goal_window), metres
         self.K = len(keypoints)
         self._by_dtype: dict = {}
+        self._bins: dict = {}
+
+    def candidates(self, starts, ends, px, py, cutoff_log: float):
+        """Per block the keypoints ``_compose`` visits (CSR): all of them without a cut-off or for a few
+        keypoints, else those whose supports (``_support2``) can reach the block (``_candidates``)."""
+        nb = len(starts)
+        if cutoff_log < -1e299 or self.K <= BIN_MIN_KEYPOINTS:
+            return np.arange(nb + 1, dtype=np.int64) * self.K, np.tile(np.arange(self.K, dtype=np.int64), nb)
+        key = float(cutoff_log)
+        if key not in self._bins:
+            wg, wo = self.arrays(np.float64)[4:6]
+            r2 = _support2(wo, self.co, self.hp, cutoff_log)
+            g2 = _support2(wg, self.cg, self.hp, cutoff_log)
+            if self.reach > 0:
+                g2[-1] = min(g2[-1], self.reach ** 2 * (1.0 + 1e-4))
+            goal_idx = np.flatnonzero(g2 > 0)
+            kx, ky = self.keypoints[:, 0], self.keypoints[:, 1]
+            cell = max(float(np.sqrt(r2.max())), 1e-9)
+            x0, y0 = float(kx.min()), float(ky.min())
+            nbx = int((kx.max() - x0) // cell) + 1
+            nby = int((ky.max() - y0) // cell) + 1
+            bins = ((ky - y0) // cell).astype(np.int64) * nbx + ((kx - x0) // cell).astype(np.int64)
+            order = np.argsort(bins, kind="stable")
+            bin_ptr = np.searchsorted(bins[order], np.arange(nbx * nby + 1)).astype(np.int64)
+            self._bins[key] = (r2, goal_idx, g2[goal_idx], cell, x0, y0, nbx, nby, bin_ptr, order.astype(np.int64))
+        r2, goal_idx, g2, cell, x0, y0, nbx, nby, bin_ptr, bin_idx = self._bins[key]
+        kx, ky = (np.ascontiguousarray(self.keypoints[:, i], dtype=np.float64) for i in (0, 1))
+        return _candidates(starts, ends, np.asarray(px, np.float64), np.asarray(py, np.float64), kx, ky, r2,
+                           goal_idx, g2, float(self.goal[0]), float(self.goal[1]), cell, x0, y0, nbx, nby,
+                           bin_ptr, bin_idx)
 
     def arrays(self, dtype):
         """The flat arrays ``_compose`` reads, in ``dtype`` (cached). The goal keypoint's two kernels have
@@ -220,8 +324,9 @@ def compose_rows(tab: SceneTables, points, dtype=np.float64, ranges=None, cutoff
     cl = math.log(cutoff) if cutoff > 0 else -1e300       # finite: the kernel is compiled with fast-math
     reach2 = tab.reach * tab.reach if tab.reach > 0 else -1.0
     live = np.empty(len(starts), dtype=np.bool_)
+    cand_ptr, cand_idx = tab.candidates(starts, ends, px, py, cl)
     _compose(px, py, starts, ends, kx, ky, gx, gy, wg, wo, hp, cg, co, blend, iso, cl, dtype(reach2), out, live,
-             dtype(1e-12), dtype(1e-18), dtype(1.0), dtype(2.0))
+             cand_ptr, cand_idx, dtype(1e-12), dtype(1e-18), dtype(1.0), dtype(2.0))
     return (out, live) if return_live else out
 
 

@@ -6,7 +6,8 @@ evaluated by one command.
 Each run is ``metric-planner train`` (one torch thread) followed by ``metric-planner results --store-run``,
 which evaluates the checkpoint on every suite in both modes into ``docs/results/runs/<run>.json`` (and copies
 its loss history beside it). Checkpoints stay in ``--out``; a run whose stored evaluation already names the
-current planner version is skipped, so the command can be resumed. ``--jobs`` runs that many at a time.
+current planner version is skipped, so the command can be resumed (``--train-only`` trains the missing
+checkpoints and evaluates nothing; a later run without it evaluates them). ``--jobs`` runs that many at a time.
 
 Runs (``RUNS``): the ``default`` recipe (issue 10) and the literal ``paper`` recipe, seeds 0-4 each; and one
 leave-one-out ablation per lever of issue 10, seeds 1 and 2: the paper's absolute features, one training
@@ -58,9 +59,10 @@ def _merged(recipe: str, overrides: dict) -> dict:
     return out
 
 
-def run_one(name: str, recipe: str, overrides: dict, seed: int, out_dir: Path, runs_dir: Path, log) -> str:
+def run_one(name: str, recipe: str, overrides: dict, seed: int, out_dir: Path, runs_dir: Path, log,
+            evaluate: bool = True) -> str:
     stored = runs_dir / f"{name}.json"
-    if stored.is_file() and json.loads(stored.read_text()).get("planner_version") == planner_version():
+    if evaluate and stored.is_file() and json.loads(stored.read_text()).get("planner_version") == planner_version():
         return f"{name}: up to date"
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     ckpt = out_dir / f"{name}.pt"
@@ -72,6 +74,9 @@ def run_one(name: str, recipe: str, overrides: dict, seed: int, out_dir: Path, r
                         str(cfg), "--seed", str(seed), "--out", str(ckpt), "--no-progress"], check=True, env=env,
                        cwd=REPO, stdout=subprocess.DEVNULL)
     t1 = time.perf_counter()
+    if not evaluate:
+        log(f"{name}: trained in {t1 - t0:.0f} s")
+        return name
     subprocess.run([sys.executable, "-m", "metric_planner_ros.core.cli", "results", "--store-run", str(ckpt),
                     "--name", name, "--runs", str(runs_dir)], check=True, env=env, cwd=REPO, stdout=subprocess.DEVNULL)
     msg = f"{name}: trained in {t1 - t0:.0f} s, evaluated in {time.perf_counter() - t1:.0f} s"
@@ -86,13 +91,15 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=Path, default=REPO / "docs" / "results" / "runs", help="stored evaluations")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--only", nargs="*", default=None, help="run-name prefixes to run (default: all)")
+    ap.add_argument("--train-only", action="store_true", help="train the missing checkpoints, evaluate nothing")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     todo = {k: v for k, v in runs().items() if not args.only or any(k.startswith(p) for p in args.only)}
     log = lambda m: print(m, file=sys.stderr, flush=True)
     log(f"campaign: {len(todo)} runs, {args.jobs} at a time, planner version {planner_version()}")
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = [pool.submit(run_one, name, *spec, args.out, args.runs, log) for name, spec in todo.items()]
+        futures = [pool.submit(run_one, name, *spec, args.out, args.runs, log, not args.train_only)
+                   for name, spec in todo.items()]
         for f in futures:
             f.result()
     return 0

@@ -67,6 +67,8 @@ def run_results(out_md: Path, runs_dir: Path, fig_dir: Path, checkpoint=None, co
     from ..metric.checkpoint import load_checkpoint
     _, meta = load_checkpoint(checkpoint or SHIPPED)
     runs = load_runs(runs_dir)
+    # the issue-3 campaign (single-scene recipes; its "default" is today's "single"), for the paper's ablations
+    runs3 = {g.replace("default", "single", 1): v for g, v in load_runs(runs_dir.parent / "runs_issue3").items()}
     write_summary_csv(runs, runs_dir.parent / "summary.csv")
     (runs_dir.parent / "shipped_eval.json").write_text(json.dumps(ev, separators=(",", ":")))
     figs: list[str] = []
@@ -85,7 +87,7 @@ def run_results(out_md: Path, runs_dir: Path, fig_dir: Path, checkpoint=None, co
     wall = time.perf_counter() - t0
     meta = dict(meta, _version=planner_version(), _commit=source_commit(),
                 _run_versions=sorted({e.get("planner_version", "unknown") for g in runs.values() for e in g.values()}))
-    md = build_markdown(ev, runs, figs, wall, command, meta)
+    md = build_markdown(ev, runs, figs, wall, command, meta, runs3)
     out_md.write_text(md)
     return out_md
 

@@ -85,40 +85,6 @@ def _rows(ev, suite, mode):
 
 
 # ---------------------------------------------------------------------------- sections
-def section_targets(ev) -> list[str]:
-    su = lambda s, m: ev["suites"][s][m]["summary"]
-    go = lambda m: _rows(ev, "paper", m)["goal_only"]["length_ratio"]
-
-    def sep_line(m):
-        cross = [r for s in ("paper", "stress", "random") for r in ev["suites"][s][m]["scenes"]
-                 if r["feasible"] and r["straight_penetrates"]]
-        ok = sum(1 for r in cross if r["separation"] is not None and r["separation"] >= 1e3)
-        return ok, len(cross)
-
-    lines = ["| target (shipped model) | guarded | met | metric only | met |", "|---|---|---|---|---|"]
-
-    def row(label, fn, test):
-        vals = [fn(m) for m in MODES]
-        cells = []
-        for v in vals:
-            cells += [v[0], "yes" if test(v[1]) else "**no**"]
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
-
-    for suite, n_lab in (("paper", "12/12 paper scenes"), ("stress", "8/8 stress scenes"),
-                         ("random", "100% of feasible random scenes")):
-        row(n_lab + " (with median length ratio)",
-            lambda m, s=suite: (f"{su(s, m)['success']}/{su(s, m)['feasible']} (ratio {fr(su(s, m)['median_length_ratio'])})",
-                                su(s, m)["success"] == su(s, m)["feasible"]), lambda ok: ok)
-    row("separation ≥ 1e3 where the straight segment crosses a disc (paper+stress+random)",
-        lambda m: (f"{sep_line(m)[0]}/{sep_line(m)[1]} scenes", sep_line(m)[0] == sep_line(m)[1]), lambda ok: ok)
-    row("median length ratio ≤ 1.05, random suite",
-        lambda m: (fr(su("random", m)["median_length_ratio"]), (su("random", m)["median_length_ratio"] or 9) <= 1.05),
-        lambda ok: ok)
-    row("length ratio ≤ 1.02, goal-only scene",
-        lambda m: (fr(go(m)), (go(m) or 9) <= 1.02), lambda ok: ok)
-    return lines
-
-
 def section_batch(ev) -> list[str]:
     g, m = _rows(ev, "paper", "guarded"), _rows(ev, "paper", "metric")
     lines = ["| scene | obs | paper pos | ours pos | Δ pos | paper neg | ours neg | neg ours/paper | ours separation "
@@ -162,7 +128,7 @@ def section_frame(runs) -> list[str]:
              "| scene | paper full pos / neg | paper no-frame pos / neg | recipe | ours full pos / neg (success g/m, ratio g) "
              "| ours no-frame pos / neg (success g/m, ratio g) |", "|---|---|---|---|---|---|"]
     for name, (fp, fn, ap, an) in PAPER_FRAME.items():
-        for recipe in ("paper", "default"):
+        for recipe in ("paper", "single"):
             cells = []
             for g in (recipe, f"{recipe}_noframe"):
                 if g not in runs:
@@ -219,7 +185,7 @@ def section_random(ev) -> list[str]:
 def section_sparse(runs) -> list[str]:
     lines = ["| recipe | gating | paper says | seeds | paper suite success g / m | median ratio g / m | random success g / m "
              "| random median ratio g / m |", "|---|---|---|---|---|---|---|---|"]
-    for recipe in ("paper", "default"):
+    for recipe in ("paper", "single"):
         for g, lab in ((recipe, "dense sigmoid (9 slots)"), (f"{recipe}_topk6", "sparse top-6")):
             if g not in runs:
                 lines.append(f"| {recipe} | {lab} | {PAPER_SPARSE['dense' if g == recipe else 'topk6']} | not run | | | | |")
@@ -267,56 +233,16 @@ def section_selection(runs, meta) -> list[str]:
     if "default" not in runs:
         return ["No stored `default` runs."]
     chosen, ranked = select_model(runs)
-    lines = ["| rank | seed | validation guarded success | metric-only success | crossing scenes with sep ≥ 1e3 "
-             "| median guarded length ratio |", "|---|---|---|---|---|---|"]
+    lines = [f"Validation splits: {', '.join(VAL_SUITES)} (never used for reported results).", "",
+             "| rank | seed | guarded successes | metric-only successes | deep crossings with sep ≥ 1e3 "
+             "| worst p90 length ratio | mean median length ratio |", "|---|---|---|---|---|---|---|"]
     for i, (seed, key) in enumerate(ranked, 1):
         lines.append(f"| {i} | {seed}{' ← selected' if seed == chosen else ''} | {-key[0]} | {-key[1]} | {-key[2]} "
-                     f"| {key[3]:.4f} |")
+                     f"| {key[3]:.4f} | {key[4]:.4f} |")
     shipped = meta.get("seed") if meta.get("recipe") == "default" else None
     lines += ["", f"The rule selects `default` seed {chosen}; the shipped checkpoint is "
               f"`{meta.get('recipe')}` seed {meta.get('seed')}"
               + (" (consistent)." if shipped == chosen else " (**inconsistent: re-copy the selected run**).")]
-    return lines
-
-
-COMPONENT_GROUPS = {
-    "paper": "paper recipe (literal)",
-    "paper_margin15": "paper + positives planned with margin 0.15 (3× noise)",
-    "default": "**default recipe** (all fixes)",
-    "dflt_white": "default − smooth noise − projection (white noise as the paper)",
-    "dflt_noproj": "default − projection (smooth noise kept)",
-    "dflt_whiteproj": "default − smooth noise (white noise, projected)",
-    "dflt_margin15": "default with margin-0.15 positives instead of projection",
-    "dflt_ratio": "default − log-ratio loss (paper's ratio loss)",
-    "dflt_nobarrier": "default − barrier supervision",
-    "dflt_nofree": "default − near-identity supervision",
-    "dflt_nosup": "default − both supervisions",
-    "dflt_sharp": "default with a steeper barrier target (≥ 19 inside 0.92 r, ≥ 3 at the rim)",
-}
-
-
-def section_components(runs, suite: str = "validation") -> list[str]:
-    """Recipe design measurements: every variant on the validation suite + training-scene diagnostics."""
-    lines = [f"| variant | seeds | guarded success | metric-only success | median length ratio g / m "
-             f"| metric min clearance | separation ≥ 1e3 (crossing scenes) | barrier edge ρ/r | noisy positives in a disc "
-             f"| free-space median ‖H‖ |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for g, label in COMPONENT_GROUPS.items():
-        if g not in runs:
-            continue
-        seeds = sorted(runs[g])
-        ev = [runs[g][s] for s in seeds]
-        sg = [e["suites"][suite]["guarded"]["summary"] for e in ev]
-        sm = [e["suites"][suite]["metric"]["summary"] for e in ev]
-        diag = [e["meta"].get("diagnostics") or {} for e in ev]
-        edge = [statistics.median([d["edge_median"] for d in x["discs"]]) for x in diag if x.get("discs")]
-        free = [x.get("free_median_H") for x in diag]
-        pen = [(e["meta"].get("train_stats") or {}).get("pos_penetrating_used") for e in ev]
-        j = lambda ss, k1, k2: " ".join(f"{x[k1]}/{x[k2]}" for x in ss)
-        lines.append(f"| {label} | {len(seeds)} | {j(sg, 'success', 'feasible')} | {j(sm, 'success', 'feasible')} "
-                     f"| {_span([x['median_length_ratio'] for x in sg])} / {_span([x['median_length_ratio'] for x in sm])} "
-                     f"| {_span([x['min_clearance'] for x in sm], fc)} "
-                     f"| {j(sg, 'crossing_sep_ge_1e3', 'crossing_scenes')} | {_span(edge, lambda v: f'{v:.2f}')} "
-                     f"| {_span(pen, lambda v: f'{v:.2f}')} | {_span(free, lambda v: f'{v:.3f}')} |")
     return lines
 
 
@@ -333,7 +259,7 @@ def section_corridor(ev, runs) -> list[str]:
             for r in res["metric"]["scenes"]}
     lines.append("| shipped: metric cost / length of that path | metric | "
                  + " | ".join(f3(toll.get(g)) for g in gaps) + " |")
-    for g in ("paper", "default", "paper_noframe", "default_noframe", "paper_topk6", "default_topk6"):
+    for g in ("paper", "default"):
         if g not in runs:
             continue
         for m in MODES:
@@ -383,10 +309,10 @@ def section_separation(ev) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- document
-def build_markdown(ev, runs, figures: list[str], wall_s: float, command: str, meta: dict) -> str:
-    labels = {"paper": "paper recipe", "default": "default recipe", "paper_noframe": "paper, frame heads frozen",
-              "default_noframe": "default, frame heads frozen", "paper_topk6": "paper, sparse top-6",
-              "default_topk6": "default, sparse top-6"}
+def build_markdown(ev, runs, figures: list[str], wall_s: float, command: str, meta: dict, runs3=None) -> str:
+    from . import results_generalization as gen
+    runs3 = runs3 or {}
+    v3 = sorted({e.get("planner_version", "unknown") for g in runs3.values() for e in g.values()})
     L: list[str] = []
     L += ["# Results", "",
           f"Generated by `{command}` in {wall_s:.0f} s on this machine (2 CPU cores; evaluates the shipped model on "
@@ -394,49 +320,47 @@ def build_markdown(ev, runs, figures: list[str], wall_s: float, command: str, me
           f"Shipped model: `metric_planner_ros/weights/default.pt` — recipe `{meta.get('recipe')}`, seed "
           f"{meta.get('seed')}, {meta.get('epochs')} epochs, trained in {meta.get('wall_time_s')} s (campaign run, "
           "1 torch thread on the shared machine; see TRAINING.md for the wall time of the command); chosen on the "
-          "validation suite by the rule in [TRAINING.md](TRAINING.md#selection-rule).", "",
+          "validation splits by the rule in [TRAINING.md](TRAINING.md#selection-rule).", "",
           f"Source: commit `{meta.get('_commit', 'unknown')}`; planner/evaluation code version `{meta.get('_version')}`; "
           "the stored seed runs were evaluated with "
           f"{', '.join(f'`{v}`' for v in meta.get('_run_versions', [])) or '–'}"
-          f"{' (the same code)' if meta.get('_run_versions') == [meta.get('_version')] else ' (NOT the same code: rerun the stored evaluations)'}.",
+          f"{' (the same code)' if meta.get('_run_versions') == [meta.get('_version')] else ' (NOT the same code: rerun the campaign)'}.",
           "",
           "## Definitions", "",
           "* **success**: the planner's start→goal path is collision-free against the exact discs (clearance > 0). "
           "Success is always shown with the length ratio beside it.",
           "* **pos cost**: metric cost ∫√(γ̇ᵀGγ̇) of the planner's path. **neg cost**: minimum metric cost over "
           "obstacle-penetrating paths — the straight start→goal segment when it penetrates, and start→centre→goal for "
-          "every obstacle. **separation** = neg / pos (undefined without obstacles: goal_only has no penetrating path).",
+          "every obstacle. **separation** = neg / pos (undefined without obstacles). A **deep crossing** is a scene "
+          "whose straight segment enters a disc deeper than 2% of its radius.",
           "* **length ratio**: Euclidean length / exact shortest collision-free length (tangent visibility graph, "
-          "`core.exact`). **clearance**: exact minimum distance to the disc rims (negative = penetrates).",
+          "`world.exact`); median, p90 and max over the suite's successful scenes. **clearance**: exact minimum "
+          "distance to the disc rims (negative = penetrates).",
           "* **infeasible**: no collision-free path exists at all; reported as infeasible, never as success or failure.",
           "* modes: **guarded** (product default: grid edges that clip a disc are removed) and **metric** (guard off: "
           "the metric alone must keep the geodesic out of the discs — the paper's claim). In the tables `g / m` = "
-          "guarded / metric only.", "",
-          ""]
-    groups = ("paper", "default", "paper_noframe", "default_noframe", "paper_topk6", "default_topk6")
+          "guarded / metric only.",
+          "* suites: `anywhere` (start and goal anywhere, 0–8 discs), `rooms` (non-square 5–25 m maps at other "
+          "origins, 10–50 discs), `clicks` (start (−1, −1), goals on a 7×7 lattice, empty map and training scene), "
+          "`gaps`, `traps` — their test splits (config/scenes/*_test.yaml; the validation splits are only for model "
+          "selection) — and the paper's `paper`, `stress`, `random`.", ""]
     sections = [   # (title, lines under the title before the table, the table's lines)
-        ("Targets", [], section_targets(ev)),
+        ("Start and goal anywhere, maps of any size (issue 10's targets)", [], gen.section_targets(ev)),
+        ("Seed spread: the default recipe and the paper's", [], gen.section_seeds(runs)),
+        ("Which lever closes which part of the gap (leave-one-out ablation)", [], gen.section_ablation(runs)),
         ('Per-scene breakdown (paper Table "Per-scene breakdown")', [], section_batch(ev) + [
             "", "The paper's positive costs (2.2–2.7 for paths whose Euclidean length is at least 2.83) are *below* "
-            "the Euclidean length, i.e. its metric shrinks free space; our default recipe keeps G ≈ I away from "
-            "obstacles, so our pos cost ≈ path length. Our neg costs are bounded by the model's h_max (√λ ≤ "
-            "e^(h_max/2) per unit length), so they can sit below the paper's unbounded ones."]),
-        ('Frame-parameter ablation (paper Table "Frame parameter ablation")', [], section_frame(runs)),
+            "the Euclidean length, i.e. its metric shrinks free space; our recipes keep G ≈ I away from obstacles, "
+            "so our pos cost ≈ path length. Our neg costs are bounded by the model's h_max (√λ ≤ e^(h_max/2) per "
+            "unit length)."]),
         ('Compositional stress tests (paper Table "Compositional stress tests")', [], section_stress(ev)),
         ("Random suite (100 scenes, 1–6 discs)", [], section_random(ev)),
-        ("Sparse-gating ablation", ["Per seed, space-separated.", ""], section_sparse(runs)),
-        ("Recipes, ablations and seed spread",
-         ["Every seed run, evaluated on every suite in both modes (per-seed values space-separated; ranges are "
-          "min – max over seeds). Full per-scene data: `docs/results/runs/<run>.json`; one row per run × suite × "
-          "mode: `docs/results/summary.csv`.", ""],
-         _group_seed_table(runs, groups, ("paper", "stress", "random", "corridor", "validation"), labels)),
-        ("Model selection (validation suite only)", [], section_selection(runs, meta)),
-        ("Recipe components (validation suite — the design measurements of docs/TRAINING.md)",
-         ["Barrier edge: median over rays round each training-scene disc of the ρ/r where nᵀHn falls to 1 above its "
-          "level at 1.5–2 r (1.0 = exactly at the rim). Noisy positives in a disc: fraction of the positive paths "
-          "the loss actually sees (after projection) that enter a disc, averaged over epochs. Free-space ‖H‖: "
-          "median Frobenius norm of H farther than 0.1 from every disc (0 = Euclidean metric).", ""],
-         section_components(runs)),
+        ('Frame-parameter ablation (paper Table "Frame parameter ablation")',
+         [f"From the issue-3 campaign (single-scene recipes; `docs/results/runs_issue3/`, evaluated with planner "
+          f"version {', '.join(v3) or '–'}, not re-run).", ""], section_frame(runs3)),
+        ("Sparse-gating ablation", ["From the issue-3 campaign as above. Per seed, space-separated.", ""],
+         section_sparse(runs3)),
+        ("Model selection (validation splits only)", [], section_selection(runs, meta)),
         ("Corridor test", [], section_corridor(ev, runs)),
         ("Separation where the straight segment crosses a disc", [], section_separation(ev)),
         ("Figures", [], [line for f in figures for line in (f"![{Path(f).stem}](figures/{Path(f).name})", "")]),
@@ -449,31 +373,20 @@ def build_markdown(ev, runs, figures: list[str], wall_s: float, command: str, me
 
 
 def closing_note(ev) -> list[str]:
+    from . import results_generalization as gen
     notes = []
-    su = lambda s, m: ev["suites"][s][m]["summary"]
+    missed = [label for label, ok in gen.suite_checks(ev) if not ok]
+    if missed:
+        notes.append("* Targets the shipped model misses: " + "; ".join(missed) + ".")
     short = []
-    for s in ("paper", "stress", "random"):
+    for s in ("paper", "stress", "random", *gen.TEST_SUITES):
         for m in MODES:
-            x = su(s, m)
+            x = ev["suites"][s][m]["summary"]
             if x["success"] < x["feasible"]:
-                short.append(f"{s} ({m}): {x['success']}/{x['feasible']}, failed {', '.join(x['failed'])}")
+                short.append(f"{s} ({m}): {x['success']}/{x['feasible']}, failed {', '.join(x['failed'][:8])}")
     if short:
         notes.append("* Success shortfalls: " + "; ".join(short) + ".")
-    cross = [r for s in ("paper", "stress", "random") for r in ev["suites"][s]["guarded"]["scenes"]
-             if r["feasible"] and r["straight_penetrates"]]
-    low = [r for r in cross if r["separation"] is None or r["separation"] < 1e3]
-    if low:
-        notes.append(
-            f"* Separation ≥ 1e3 is missed in {len(low)} of {len(cross)} straight-crossing scenes. In every one of them "
-            "the straight segment only clips a disc (see the depth table), so it is also the cheapest penetrating path. "
-            "A metric with |eigenvalues of H| ≤ h_max = 20 charges at most e^10 ≈ 2.2e4 per unit length, and only in "
-            "one direction at a time; a chord of length c that enters a disc by depth δ mostly runs tangentially — "
-            "exactly like a legitimate path hugging the rim a hair outside — and can cost at most about "
-            "e^10·2δ (radially stiff barrier) or e^7·c (isotropic one). For δ of a few hundredths that is below "
-            "1e3 × the free-path cost whatever the network does. Fixes: a larger h_max (the core's bound; the paper "
-            "reports no bound and 1e5 separations), or a barrier that switches from identity to saturation within "
-            "~0.01 of the rim, which the kernel family exp(-σd(ρ/r)^p), p ≤ 5, can only do with extreme amplitudes "
-            "and which the 0.03-spaced planning grid could not resolve anyway.")
-    notes.append("* All numbers above are produced by the same code path (`core.evaluate`) that `metric-planner eval` "
-                 "uses; the suites were fixed before training and not changed afterwards.")
+    notes.append("* All numbers above are produced by the same code path (`research.evaluate`) that `metric-planner "
+                 "eval` uses; the suites were generated before training (seeded commands in their headers) and not "
+                 "changed afterwards; the recipe was tuned on the validation splits only.")
     return notes
