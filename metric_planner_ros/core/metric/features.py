@@ -60,15 +60,31 @@ def neighbour_sums(obs: np.ndarray) -> np.ndarray:
     if n <= _BRUTE_FORCE:           # every ordered pair: rows k, columns j
         rows, cols = np.divmod(np.arange(n * n), n)
     else:
-        from scipy.spatial import cKDTree
-        # a disc j can weigh on disc k only when |c_j - c_k| < r_k (1 + GAP_REACH) + r_j
-        reach = obs[:, 2] * (1.0 + GAP_REACH) + obs[:, 2].max()
-        lists = cKDTree(obs[:, :2]).query_ball_point(obs[:, :2], reach)
-        rows = np.repeat(np.arange(n), [len(c) for c in lists])
-        cols = np.concatenate([np.asarray(c, dtype=np.intp) for c in lists])
+        rows, cols = _pairs_within_reach(obs)
     r = obs[rows, 2]
     d = np.hypot(obs[cols, 0] - obs[rows, 0], obs[cols, 1] - obs[rows, 1])
     g = np.maximum((d - obs[cols, 2] - r) / r, GAP_MIN)
     w = np.where(rows != cols, np.maximum(np.exp(-g) - np.exp(-GAP_REACH), 0.0), 0.0)   # not its own neighbour
     lam = np.clip(np.log(obs[cols, 2] / r), -LOG_RATIO_CLIP, LOG_RATIO_CLIP)
     return np.stack([np.bincount(rows, weights=v, minlength=n) for v in (w, w * lam, w * w, w * g)], -1)
+
+
+def _pairs_within_reach(obs: np.ndarray):
+    """(k, j) index pairs (k == j included) with |c_j - c_k| < r_k (1 + GAP_REACH) + r_j, i.e. every pair that
+    can carry weight: k-d trees of the discs grouped by radius (within a factor 2), one sparse distance query
+    per pair of groups with that pair's largest reach, so a few large discs do not widen every query."""
+    from scipy.spatial import cKDTree
+    r = obs[:, 2]
+    group = np.floor(np.log2(r / r.min())).astype(np.intp)
+    members = [np.flatnonzero(group == g) for g in np.unique(group)]
+    trees = [cKDTree(obs[m, :2]) for m in members]
+    rows, cols = [], []
+    for mk, tk in zip(members, trees):
+        for mj, tj in zip(members, trees):
+            reach = r[mk].max() * (1.0 + GAP_REACH) + r[mj].max()
+            pairs = tk.sparse_distance_matrix(tj, reach, output_type="ndarray")
+            k, j = mk[pairs["i"]], mj[pairs["j"]]
+            keep = pairs["v"] < r[k] * (1.0 + GAP_REACH) + r[j]
+            rows.append(k[keep])
+            cols.append(j[keep])
+    return np.concatenate(rows), np.concatenate(cols)

@@ -242,6 +242,18 @@ class MetricPlanner:
     def _exact_cost(self, prep: _Prepared, scene: Scene, goal, path: np.ndarray) -> float:
         return self.field.exact_cost(prep.tables, scene.obstacles, goal, path, self.cost_step)
 
+    # ------------------------------------------------------------------ maps (plan.map_planner)
+    def prepare_map(self, occupancy_map, robot_radius: float | None = None, extra_discs=None,
+                    resolution: float | None = None):
+        """A real map (``world.occupancy.OccupancyMap``) made ready for queries: ``plan.map_planner.prepare_map``."""
+        from .map_planner import prepare_map
+        return prepare_map(self, occupancy_map, robot_radius, extra_discs, resolution)
+
+    def plan_map(self, prepared, start, goal, goal_tolerance: float = 0.0) -> PlanResult:
+        """Plan on a prepared map: ``plan.map_planner.plan_on_map``."""
+        from .map_planner import plan_on_map
+        return plan_on_map(self, prepared, start, goal, goal_tolerance)
+
     # ------------------------------------------------------------------ planning
     def relax_goal(self, goal: np.ndarray, discs: np.ndarray, bounds, tolerance: float) -> np.ndarray | None:
         """Nearest free point within ``tolerance`` of an obstructed goal (GetPlan semantics), else None."""

@@ -1,0 +1,361 @@
+"""Planning on a real map (an OccupancyMap): prepared once, then queried with many starts and goals.
+
+Preparation (``prepare_map``), everything that does not depend on the goal:
+
+  discs   the blocked cells as the paper's primitive (``world.decompose``), plus extra discs (e.g. markers);
+  field   H of the obstacle keypoints on the lattice (spacing: the map's resolution, or ``resolution``),
+          compiled, with the Composer's spatial bins; a goal-free model (features="local", goal="local")
+          has obstacle terms that do not depend on the goal;
+  guard   the edges whose segment meets a cell within robot_radius + margin of a blocked cell
+          (``plan.map_collision``; the grid itself, Nav2's inscribed-radius convention);
+  graph   Simpson edge costs under the obstacles' G.
+
+A query (``plan_on_map``) adds the goal keypoint's windowed term where it reaches (its support is a
+disc of ``GOAL_REACH`` median radii round the goal), recomputes G and the edges there, runs A*, smooths,
+restores the prepared arrays, and verifies the path against the blocked cells exactly
+(``world.grid_geometry``) and against the extra discs. A model whose obstacle terms see the goal is
+recomputed in full for every query (correct, slower).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..metric.composer_kernel import SceneTables, compose_rows
+from ..metric.expsym_kernel import lattice_metric
+from ..metric.field import FIELD_CUTOFF, TILE
+from ..world.decompose import cover_with_discs
+from ..world.geometry import inflate, polyline_clearance, polyline_length
+from ..world.grid_geometry import GridGeometry
+from ..world.occupancy import OccupancyMap
+from .collision import guarded_edges
+from .graph import edge_costs, update_edge_costs
+from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_shape
+from .map_collision import raster_entry_node, raster_guarded_edges, unsafe_cells
+from .result import PlanResult, failed
+from .search import node_chain, shortest_path
+from .smoother import smooth
+
+MAP_REFINE_POINTS = 256      # the smoother's point budget on maps (long paths)
+
+
+@dataclass
+class PreparedMap:
+    """A map made ready for queries (see the module docstring); not safe for concurrent queries."""
+
+    map: OccupancyMap
+    robot_radius: float
+    discs: np.ndarray                 # (N, 3) the network's keypoints: the cover of the blocked cells + extra discs
+    extra: np.ndarray                 # (M, 3) the extra discs alone (checked exactly like the cells)
+    grid: GridGeometry
+    unsafe: np.ndarray
+    lattice: Lattice
+    reusable: bool                    # the obstacle terms are goal-free (the field is reused across goals)
+    obstacles: SceneTables | None = None
+    tables: SceneTables | None = None  # every keypoint, the goal's at a placeholder (its row does not move with it)
+    tile_box: tuple = ()              # per lattice tile, the bounding box of its points (lo, hi)
+    hc: np.ndarray | None = None      # unbounded obstacle H, rows (3, P), tile order
+    live: np.ndarray | None = None
+    h: np.ndarray | None = None       # bounded H (P, 3), lattice order
+    g: tuple = ()
+    removed: np.ndarray | None = None
+    graph: np.ndarray | None = None
+    lambda_min: float = 1.0
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def n_discs(self) -> int:
+        return len(self.discs)
+
+
+def _lattice(planner, m: OccupancyMap, resolution: float | None) -> Lattice:
+    res = float(resolution or planner.resolution or m.resolution)
+    offsets = OFFSETS_16 if planner.neighbourhood == 16 else OFFSETS_8
+    nx, ny = graph_shape(m.bounds, res * planner.search_stride)
+    if (2 * nx - 1) * (2 * ny - 1) > planner.max_lattice_points:
+        raise ValueError(f"resolution {res} m gives a lattice over max_lattice_points {planner.max_lattice_points} "
+                         f"on a {m.width}x{m.height} map")
+    return Lattice(m.bounds, nx, ny, offsets)
+
+
+def prepare_map(planner, m: OccupancyMap, robot_radius: float | None = None, extra_discs=None,
+                resolution: float | None = None) -> PreparedMap:
+    """Everything of a map that does not depend on the goal (module docstring); timings in ``.timings`` (ms)."""
+    t0 = time.perf_counter()
+    r = planner.robot_radius if robot_radius is None else float(robot_radius)
+    blocked = m.blocked
+    cover = cover_with_discs(blocked, m.resolution, m.origin[:2]) if blocked.any() else None
+    extra = np.asarray(extra_discs if extra_discs is not None else np.zeros((0, 3)), float).reshape(-1, 3)
+    discs = np.concatenate([cover.discs if cover is not None else np.zeros((0, 3)), extra])
+    t1 = time.perf_counter()
+    grid = GridGeometry(blocked, m.resolution, m.origin[:2])
+    unsafe = unsafe_cells(blocked, m.resolution, r + planner.guard_margin)
+    lat = _lattice(planner, m, resolution)
+    cfg = planner.model.cfg
+    prep = PreparedMap(m, r, discs, extra, grid, unsafe, lat,
+                       planner.compiled and cfg.features == "local" and cfg.goal == "local")
+    if planner.guard:
+        prep.removed = raster_guarded_edges(lat, unsafe, m.resolution, m.origin[:2])
+        if extra.size:
+            prep.removed |= guarded_edges(lat, inflate(extra, r), planner.guard_margin)
+    else:                                            # metric only: the learned metric alone keeps the path out
+        prep.removed = np.zeros((lat.size, len(lat.offsets)), dtype=bool)
+    t2 = time.perf_counter()
+    prep.timings = {"decompose": (t1 - t0) * 1e3, "guard": (t2 - t1) * 1e3}
+    if prep.reusable:
+        tab = prep.tables = planner.field.tables(discs, np.array(m.bounds[::2]))   # obstacle rows ignore the goal
+        K = tab.K - 1
+        prep.obstacles = SceneTables(tab.wg[:K], tab.wo[:K], tab.hp[:K], tab.cg[:K], tab.co[:K], tab.blend[:K],
+                                     tab.keypoints[:K], tab.goal)
+        perm, ranges, pts = lat.tiles(True, TILE)
+        starts = np.array([a for a, _ in ranges])
+        prep.tile_box = (np.minimum.reduceat(pts, starts, axis=0), np.maximum.reduceat(pts, starts, axis=0))
+        prep.hc, prep.live = _obstacle_field(planner, prep, pts, ranges)
+        prep.h, prep.g, prep.lambda_min = _metric(planner, lat, prep.hc, prep.live)
+        t3 = time.perf_counter()
+        prep.graph = edge_costs(lat, *prep.g, prep.removed)
+        prep.timings.update(field=(t3 - t2) * 1e3, graph=(time.perf_counter() - t3) * 1e3)
+    prep.timings["total"] = (time.perf_counter() - t0) * 1e3
+    return prep
+
+
+SATURATED = 1e4      # unbounded iso H given to lattice points the guard keeps the robot out of (bounds to h_max/√2)
+
+
+def _obstacle_field(planner, prep: PreparedMap, pts: np.ndarray, ranges):
+    """Unbounded obstacle H rows (3, P) in tile order and the live tiles.
+
+    With the guard on, only lattice points in safe cells are evaluated: an edge the guard keeps never has a
+    sample in an unsafe cell, so G there never enters a cost; those points get a saturated isotropic H (the
+    smoother's interpolated field then rises towards the walls). Without the guard every point is evaluated."""
+    m, P = prep.map, len(pts)
+    hc = np.zeros((3, P), np.float32)
+    live = np.zeros(len(ranges), bool)
+    if planner.guard:
+        j = np.clip(((pts[:, 0] - m.origin[0]) // m.resolution).astype(np.intp), 0, m.width - 1)
+        i = np.clip(((pts[:, 1] - m.origin[1]) // m.resolution).astype(np.intp), 0, m.height - 1)
+        need = ~prep.unsafe[i, j]
+    else:
+        need = np.ones(P, dtype=bool)
+    starts = np.array([a for a, _ in ranges])
+    hc[0, ~need] = hc[2, ~need] = SATURATED
+    live |= np.add.reduceat(~need, starts) > 0
+    if prep.obstacles.K == 0 or not need.any():
+        return hc, live
+    counts = np.add.reduceat(need, starts)
+    tiles = np.flatnonzero(counts)
+    ends = np.cumsum(counts[tiles])
+    sel = np.flatnonzero(need)
+    sub, sub_live = compose_rows(prep.obstacles, pts[sel], np.float32, ranges=list(zip(ends - counts[tiles], ends)),
+                                 cutoff=FIELD_CUTOFF, return_live=True)
+    hc[:, sel] = sub
+    live[tiles] |= sub_live
+    return hc, live
+
+
+def _metric(planner, lat: Lattice, hc: np.ndarray, live: np.ndarray):
+    """Bounded H, G and the eigenvalue floor of unbounded tile-order rows ``hc`` on the whole lattice."""
+    perm, ranges, _ = lat.tiles(True, TILE)
+    P = len(perm)
+    h, g = np.empty((P, 3)), (np.empty(P), np.empty(P), np.empty(P))
+    starts, ends = (np.array(v, dtype=np.int64) for v in zip(*ranges))
+    h_min = lattice_metric(hc, perm, planner.field.h_max, h, *g, starts, ends, live)
+    return h, g, math.exp(h_min) * (1.0 - 1e-9)
+
+
+# ---------------------------------------------------------------------------- queries
+def _point_problem(prep: PreparedMap, p: np.ndarray, which: str) -> tuple[str, str] | None:
+    """(reason, message) when p cannot be a start / goal: outside the map, unknown, blocked (or in an extra disc)."""
+    m, name = prep.map, which.upper()
+    xmin, xmax, ymin, ymax = m.bounds
+    if not (xmin <= p[0] <= xmax and ymin <= p[1] <= ymax):
+        return f"{name}_OUTSIDE_MAP", f"{which} {p.tolist()} outside the map {list(m.bounds)}"
+    if not m.allow_unknown and m.cell_state(float(p[0]), float(p[1])) == "unknown":
+        return f"{name}_IN_UNKNOWN", f"{which} {p.tolist()} is in an unknown cell (allow_unknown is off)"
+    if prep.grid.point_blocked(p, prep.robot_radius).blocked or (
+            len(prep.extra) and np.any(np.hypot(*(prep.extra[:, :2] - p).T) <= prep.extra[:, 2] + prep.robot_radius)):
+        return f"{name}_OCCUPIED", (f"{which} {p.tolist()} is within robot_radius {prep.robot_radius} of a blocked "
+                                    "cell or an obstacle")
+    return None
+
+
+def _relax_goal(prep: PreparedMap, goal: np.ndarray, tolerance: float) -> np.ndarray | None:
+    """The nearest usable goal within ``tolerance`` (16 rings of 72 points), else None."""
+    if tolerance <= 0:
+        return None
+    ang = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+    for rad in np.linspace(tolerance / 16, tolerance, 16):
+        for q in goal + rad * np.stack([np.cos(ang), np.sin(ang)], -1):
+            if _point_problem(prep, q, "goal") is None:
+                return q
+    return None
+
+
+class _GoalTerm:
+    """The goal's windowed term added to the prepared field where it reaches; ``restore`` undoes it."""
+
+    def __init__(self, planner, prep: PreparedMap, tab: SceneTables):
+        lat = prep.lattice
+        perm, ranges, pts = lat.tiles(True, TILE)
+        self.prep, self.saved = prep, []
+        goal = tab.goal
+        reach = tab.reach if tab.reach > 0 else math.inf
+        lo, hi = prep.tile_box
+        d = np.hypot(*np.maximum(np.maximum(lo - goal, goal - hi), 0.0).T)
+        tiles = np.flatnonzero(d < reach)
+        self.lambda_min = prep.lambda_min
+        if not len(tiles):
+            return
+        sel = np.concatenate([np.arange(*ranges[t]) for t in tiles])
+        sizes = np.array([ranges[t][1] - ranges[t][0] for t in tiles])
+        sub = np.concatenate([[0], np.cumsum(sizes)])
+        sub_ranges = list(zip(sub[:-1], sub[1:]))
+        g_tab = SceneTables(tab.wg[-1:], tab.wo[-1:], tab.hp[-1:], tab.cg[-1:], tab.co[-1:], tab.blend[-1:],
+                            tab.keypoints[-1:], goal, tab.reach)
+        hc_goal, live_goal = compose_rows(g_tab, pts[sel], np.float32, ranges=sub_ranges, cutoff=FIELD_CUTOFF,
+                                          return_live=True)
+        idx = perm[sel]
+        self.saved = [(a, idx, a[idx].copy()) for a in (prep.h, *prep.g)]
+        h, g = np.empty((len(sel), 3)), (np.empty(len(sel)), np.empty(len(sel)), np.empty(len(sel)))
+        h_min = lattice_metric(np.ascontiguousarray(prep.hc[:, sel] + hc_goal), np.arange(len(sel)),
+                               planner.field.h_max, h, *g, sub[:-1].astype(np.int64), sub[1:].astype(np.int64),
+                               prep.live[tiles] | live_goal)
+        prep.h[idx], prep.g[0][idx], prep.g[1][idx], prep.g[2][idx] = h, *g
+        self.lambda_min = min(prep.lambda_min, math.exp(h_min) * (1.0 - 1e-9))
+        # the edges with a sample in the window: their positive end is within 2 nodes of its bounding box
+        box_lo, box_hi = lo[tiles].min(0), hi[tiles].max(0)
+        xmin, _, ymin, _ = lat.bounds
+        c0 = max(0, int((box_lo[0] - xmin) // lat.hx) - 2)
+        c1 = min(lat.nx, int((box_hi[0] - xmin) // lat.hx) + 3)
+        r0 = max(0, int((box_lo[1] - ymin) // lat.hy) - 2)
+        r1 = min(lat.ny, int((box_hi[1] - ymin) // lat.hy) + 3)
+        rows = slice(max(0, r0 - 2) * lat.nx, min(lat.ny, r1 + 2) * lat.nx)   # mirror writes reach 2 rows on
+        self.saved.append((prep.graph, rows, prep.graph[rows].copy()))
+        update_edge_costs(prep.graph, lat, *prep.g, prep.removed, (r0, r1), (c0, c1))
+
+    def restore(self) -> None:
+        for arr, idx, old in reversed(self.saved):
+            arr[idx] = old
+        self.saved = []
+
+
+def _field_for(planner, prep: PreparedMap, goal: np.ndarray):
+    """(h, G, lambda_min, graph, undo): the field and graph for this goal. A reusable preparation gets the goal's
+    windowed term in place (``undo`` restores it); otherwise everything is computed for this goal."""
+    if prep.reusable:       # the goal row's constants do not depend on where the goal is: only its position moves
+        t = prep.tables
+        keypoints = t.keypoints.copy()
+        keypoints[-1] = goal
+        tab = SceneTables(t.wg, t.wo, t.hp, t.cg, t.co, t.blend, keypoints, goal, t.reach)
+        term = _GoalTerm(planner, prep, tab)
+        return tab, prep.h, prep.g, term.lambda_min, prep.graph, term.restore
+    tab = planner.field.tables(prep.discs, goal)
+    lat = prep.lattice
+    perm, ranges, pts = lat.tiles(True, TILE)
+    if tab is not None:
+        hc, live = compose_rows(tab, pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF, return_live=True)
+        h, g, lam = _metric(planner, lat, hc, live)
+    else:                                            # the torch reference field
+        h, *g, lam = planner.field.lattice(None, prep.discs, goal, lat.half_points, None)
+    return tab, h, tuple(g), lam, edge_costs(lat, *g, prep.removed), lambda: None
+
+
+def _penalty_discs(prep: PreparedMap, path: np.ndarray, reach: float) -> np.ndarray:
+    """The discs (inflated by the robot radius) within ``reach`` of the path: the smoother keeps out of them."""
+    d = inflate(prep.discs, prep.robot_radius)
+    if len(d) == 0:
+        return d
+    from scipy.spatial import cKDTree
+    pts = np.concatenate([path, 0.5 * (path[1:] + path[:-1])])
+    near = cKDTree(d[:, :2]).query_ball_point(pts, reach + float(d[:, 2].max()))
+    idx = np.unique(np.concatenate([np.asarray(n, dtype=np.intp) for n in near]))
+    return d[idx]
+
+
+def _clearance(prep: PreparedMap, path: np.ndarray) -> float:
+    """Exact clearance of a polyline: to the blocked cells and to the extra discs, minus the robot radius."""
+    c = prep.grid.polyline_clearance(path, prep.robot_radius)
+    if len(prep.extra):
+        c = min(c, polyline_clearance(path, inflate(prep.extra, prep.robot_radius)))
+    return c
+
+
+def plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float = 0.0) -> PlanResult:
+    """Plan start -> goal on a prepared map (module docstring); never raises on bad points."""
+    t_start = time.perf_counter()
+
+    def fail(reason, message, s, g, timings=None):
+        res = failed(reason, message, s, g, timings)
+        res.timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return res
+
+    start = np.asarray(start, float).reshape(-1)
+    goal = np.asarray(goal, float).reshape(-1)
+    if start.shape != (2,) or goal.shape != (2,) or not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
+        return fail("INVALID_INPUT", f"start {start.tolist()} / goal {goal.tolist()} must be finite [x, y]",
+                    np.zeros(2), np.zeros(2))
+    if not (isinstance(goal_tolerance, (int, float)) and math.isfinite(goal_tolerance) and goal_tolerance >= 0):
+        return fail("INVALID_INPUT", f"goal tolerance must be finite and >= 0, got {goal_tolerance!r}", start, goal)
+    problem = _point_problem(prep, start, "start")
+    if problem:
+        return fail(*problem, start, goal)
+    problem = _point_problem(prep, goal, "goal")
+    if problem and problem[0] != "GOAL_OUTSIDE_MAP":
+        relaxed = _relax_goal(prep, goal, goal_tolerance)
+        if relaxed is None:
+            return fail(problem[0], problem[1] + f" and no usable point within tolerance {goal_tolerance}", start, goal)
+        goal = relaxed
+    elif problem:
+        return fail(*problem, start, goal)
+    t0 = time.perf_counter()
+    tab, h, g, lam, graph, undo = _field_for(planner, prep, goal)
+    lat, m = prep.lattice, prep.map
+    try:
+        t1 = time.perf_counter()
+        timings = {"field": (t1 - t0) * 1e3}
+        entry = lambda p: raster_entry_node(lat, p, prep.unsafe, m.resolution, m.origin[:2], lat.entry_radius())
+        s_node, t_node = entry(start), entry(goal)
+        grid_path = None
+        if s_node is not None and t_node is not None:
+            dist, pred = shortest_path(lat, graph, t_node, s_node, lam)
+            if math.isfinite(dist[s_node]):
+                chain = node_chain(pred, s_node, t_node)
+                grid_path = np.vstack([start, lat.nodes[chain], goal])
+                grid_path = grid_path[np.r_[True, np.any(np.abs(np.diff(grid_path, axis=0)) > 1e-12, axis=1)]]
+        t2 = time.perf_counter()
+        timings["search"] = (t2 - t1) * 1e3
+        if grid_path is None:
+            return fail("NO_VALID_PATH", f"no path from start to goal on the {lat.nx}x{lat.ny} map graph "
+                        f"(robot_radius {prep.robot_radius})", start, goal, timings)
+        exact = lambda p: planner.field.exact_cost(tab, prep.discs, goal, p, planner.cost_step)
+        cost_grid = exact(grid_path)
+        path, cost, refined, clearance = grid_path, cost_grid, False, None
+        if planner.refine and planner.refine_iters > 0 and len(grid_path) > 2:
+            points = max(planner.refine_points, min(MAP_REFINE_POINTS, len(grid_path) * planner.search_stride))
+            discs = _penalty_discs(prep, grid_path, 2 * lat.max_edge)
+            cand = smooth(lat, h, grid_path, discs, planner.refine_iters, planner.search_stride, planner.guard_margin,
+                          points)
+            if cand is not None:
+                c = _clearance(prep, cand)
+                xmin, xmax, ymin, ymax = m.bounds
+                inside = np.all((cand[:, 0] >= xmin) & (cand[:, 0] <= xmax) & (cand[:, 1] >= ymin) & (cand[:, 1] <= ymax))
+                if c > planner.guard_margin and inside:
+                    c_cost = exact(cand)
+                    if c_cost < cost_grid:
+                        path, cost, refined, clearance = cand, c_cost, True, c
+        t3 = time.perf_counter()
+        timings["refine"] = (t3 - t2) * 1e3
+        if clearance is None:
+            clearance = _clearance(prep, path)
+        timings["verify"] = (time.perf_counter() - t3) * 1e3
+    finally:
+        undo()
+    timings["total"] = (time.perf_counter() - t_start) * 1e3
+    free = clearance > 0
+    reason, message = ("", "ok") if free else (
+        "PATH_IN_COLLISION", f"the path comes within the robot radius of a blocked cell (clearance {clearance:.4f})")
+    return PlanResult(free, free, reason, message, path, start, goal, cost=cost, cost_grid=cost_grid,
+                      length=polyline_length(path), clearance=clearance, refined=refined, timings=timings)
