@@ -1,4 +1,12 @@
-"""`metric-planner` command line: plan a scene file (more subcommands are added by their modules)."""
+"""`metric-planner` command line: plan a scene file or on a map (more subcommands are added by their modules).
+
+    metric-planner plan SCENE.yaml [--json] ...
+    metric-planner plan --map MAP.yaml --start X Y --goal X Y [--robot-radius R] [--json]
+    metric-planner plan --map MAP.yaml --queries FILE.yaml [--robot-radius R] [--json]
+
+A queries file is ``queries: [{start: [x, y], goal: [x, y]}, ...]`` (other keys are ignored); the map is
+prepared once and the first result's ``time_ms`` includes the preparation.
+"""
 from __future__ import annotations
 
 import argparse
@@ -30,9 +38,96 @@ def make_planner(args):
                               guard=not args.no_guard, refine=not args.no_refine, robot_radius=args.robot_radius)
 
 
+MAX_QUERIES_BYTES = 16 << 20
+MAX_QUERIES = 100000
+
+
+def load_queries(path: str) -> list[tuple[list[float], list[float]]]:
+    """[(start, goal)] of a queries file; ValueError naming the file, the entry and the field on any problem."""
+    import yaml
+    from pathlib import Path
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{path}: queries file not found")
+    if p.stat().st_size > MAX_QUERIES_BYTES:
+        raise ValueError(f"{path}: larger than {MAX_QUERIES_BYTES} bytes")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not valid YAML: {e}".replace("\n", " ")) from None
+    items = data.get("queries") if isinstance(data, dict) else None
+    if not isinstance(items, list) or not items:
+        raise ValueError(f"{path}: expected 'queries: [{{start: [x, y], goal: [x, y]}}, ...]' (a non-empty list)")
+    if len(items) > MAX_QUERIES:
+        raise ValueError(f"{path}: {len(items)} queries, over {MAX_QUERIES}")
+    out = []
+    for i, q in enumerate(items):
+        if not isinstance(q, dict):
+            raise ValueError(f"{path}: queries[{i}] must be a mapping with 'start' and 'goal'")
+        pair = []
+        for key in ("start", "goal"):
+            v = q.get(key)
+            ok = (isinstance(v, list) and len(v) == 2 and all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                                                                and math.isfinite(c) for c in v))
+            if not ok:
+                raise ValueError(f"{path}: queries[{i}].{key} must be [x, y] with finite numbers, got {v!r}")
+            pair.append([float(c) for c in v])
+        out.append(tuple(pair))
+    return out
+
+
+def cmd_plan_map(args) -> int:
+    import time
+    from .world.occupancy import MapError, load_map
+    planner = make_planner(args)
+    t0 = time.perf_counter()                  # the map's preparation: reading it, decomposing, field and graph
+    try:
+        m = load_map(args.map, allow_unknown=args.allow_unknown)
+        if args.queries:
+            queries = load_queries(args.queries)
+        elif args.start is not None and args.goal is not None:
+            queries = [(args.start, args.goal)]
+        else:
+            raise ValueError("--map needs --start X Y --goal X Y, or --queries FILE.yaml")
+    except (MapError, ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        prep = planner.prepare_map(m, robot_radius=args.robot_radius, resolution=args.resolution)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    prepare_ms = (time.perf_counter() - t0) * 1e3
+    results = []
+    for i, (start, goal) in enumerate(queries):
+        res = planner.plan_map(prep, start, goal, goal_tolerance=args.tolerance)
+        d = res.to_dict(with_path=True)
+        if i == 0:
+            d["time_ms"] += prepare_ms
+        d.update(prepare_ms=prepare_ms if i == 0 else 0.0)
+        results.append(d)
+    info = {"map": str(args.map), "discs": prep.n_discs, "graph": [prep.lattice.nx, prep.lattice.ny],
+            "robot_radius": prep.robot_radius}
+    if args.json:
+        print(json.dumps({**results[0], **info} if not args.queries else {"results": results, **info}, indent=1))
+    else:
+        print(f"{args.map}: {m.width}x{m.height} cells at {m.resolution} m, {prep.n_discs} discs, prepared in "
+              f"{prepare_ms:.0f} ms")
+        for d in results:
+            status = "ok" if d["success"] else f"FAILED {d['reason']}: {d['message']}"
+            length = f"length {d['length']:.3f} m, clearance {d['clearance']:.3f} m, " if d["success"] else ""
+            print(f"  {d['start']} -> {d['goal']}: {status}  {length}{d['time_ms']:.1f} ms")
+    return 0 if all(d["success"] for d in results) else 1
+
+
 def cmd_plan(args) -> int:
     from .world.exact import shortest_path_length
     from .world.geometry import inflate
+    if args.map:
+        return cmd_plan_map(args)
+    if not args.scene:
+        print("error: give a scene file, or --map MAP.yaml", file=sys.stderr)
+        return 2
     try:
         scene = load_scene(args.scene)
     except SceneError as e:
@@ -59,8 +154,14 @@ def cmd_plan(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="metric-planner", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    p = sub.add_parser("plan", help="plan a scene YAML file")
-    p.add_argument("scene")
+    p = sub.add_parser("plan", help="plan a scene YAML file, or on a map (--map)")
+    p.add_argument("scene", nargs="?", help="scene YAML file (not with --map)")
+    p.add_argument("--map", default=None, help="map_server YAML (plan on a real map)")
+    p.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), default=None)
+    p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), default=None)
+    p.add_argument("--queries", default=None, help="with --map: a file 'queries: [{start: [x, y], goal: [x, y]}]'")
+    p.add_argument("--resolution", type=float, default=None, help="with --map: lattice spacing (m; default the map's)")
+    p.add_argument("--allow-unknown", action="store_true", help="with --map: unknown cells are free (Nav2's option)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--tolerance", type=float, default=0.0, help="goal tolerance (relax an obstructed goal)")
     _add_planner_args(p)

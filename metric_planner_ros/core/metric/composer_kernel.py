@@ -268,8 +268,10 @@ class SceneTables:
                 g2[-1] = min(g2[-1], self.reach ** 2 * (1.0 + 1e-4))
             goal_idx = np.flatnonzero(g2 > 0)
             kx, ky = self.keypoints[:, 0], self.keypoints[:, 1]
-            cell = max(float(np.sqrt(r2.max())), 1e-9)
             x0, y0 = float(kx.min()), float(ky.min())
+            extent = max(float(kx.max() - x0), float(ky.max() - y0), 1e-9)
+            # a bin holds a support radius (the candidates look one bin around), and there are <= ~4 K bins
+            cell = max(float(np.sqrt(r2.max())), extent / (2.0 * math.sqrt(self.K)), 1e-9)
             nbx = int((kx.max() - x0) // cell) + 1
             nby = int((ky.max() - y0) // cell) + 1
             bins = ((ky - y0) // cell).astype(np.int64) * nbx + ((kx - x0) // cell).astype(np.int64)
