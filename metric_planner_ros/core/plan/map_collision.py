@@ -84,34 +84,8 @@ def _raster_guard(unsafe, res, ox, oy, nx, ny, xmin, ymin, hx, hy, dj, di, mirro
     return bad
 
 
-@njit
-def _raster_entry(unsafe, res, ox, oy, px, py, xmin, ymin, hx, hy, nx, ny, radius):
-    """The nearest node within ``radius`` (box) whose straight segment from (px, py) meets no unsafe cell; -1."""
-    j0 = max(0, int(math.floor((px - radius - xmin) / hx)))
-    j1 = min(nx - 1, int(math.ceil((px + radius - xmin) / hx)))
-    i0 = max(0, int(math.floor((py - radius - ymin) / hy)))
-    i1 = min(ny - 1, int(math.ceil((py + radius - ymin) / hy)))
-    best, best_d = -1, np.inf
-    for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
-            qx, qy = xmin + j * hx, ymin + i * hy
-            d = math.hypot(qx - px, qy - py)
-            if d < best_d and not _segment_hits(unsafe, (px - ox) / res, (py - oy) / res, (qx - ox) / res,
-                                                 (qy - oy) / res):
-                best, best_d = i * nx + j, d
-    return best
-
-
 def raster_guarded_edges(lat: Lattice, unsafe: np.ndarray, resolution: float, origin) -> np.ndarray:
     """(nodes, D) mask of the edges whose segment meets an unsafe cell."""
     xmin, _, ymin, _ = lat.bounds
     return _raster_guard(unsafe, float(resolution), float(origin[0]), float(origin[1]), lat.nx, lat.ny, float(xmin),
                          float(ymin), lat.hx, lat.hy, lat.dj, lat.di, lat.mirror, lat.positive)
-
-
-def raster_entry_node(lat: Lattice, p, unsafe: np.ndarray, resolution: float, origin, radius: float) -> int | None:
-    """The graph node a point joins on a map: the nearest within ``radius`` reachable by a safe straight segment."""
-    xmin, _, ymin, _ = lat.bounds
-    node = _raster_entry(unsafe, float(resolution), float(origin[0]), float(origin[1]), float(p[0]), float(p[1]),
-                         float(xmin), float(ymin), lat.hx, lat.hy, lat.nx, lat.ny, float(radius))
-    return None if node < 0 else int(node)

@@ -34,7 +34,7 @@ from ..world.occupancy import OccupancyMap
 from .collision import guarded_edges
 from .graph import edge_costs, update_edge_costs
 from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_shape
-from .map_collision import raster_entry_node, raster_guarded_edges, unsafe_cells
+from .map_collision import raster_guarded_edges, unsafe_cells
 from .result import PlanResult, failed
 from .search import node_chain, shortest_path
 from .smoother import smooth
@@ -263,6 +263,27 @@ def _field_for(planner, prep: PreparedMap, goal: np.ndarray):
     return tab, h, tuple(g), lam, edge_costs(lat, *g, prep.removed), lambda: None
 
 
+def _entry_node(prep: PreparedMap, p: np.ndarray, margin: float) -> int | None:
+    """The graph node a point joins: the nearest node within ``lattice.entry_radius()`` that lies in a safe cell
+    (so it has edges) and is reached by a straight segment the exact geometry clears by ``margin``."""
+    lat, m = prep.lattice, prep.map
+    xmin, _, ymin, _ = lat.bounds
+    rad = lat.entry_radius()
+    cols = np.arange(max(0, int((p[0] - rad - xmin) // lat.hx)), min(lat.nx, int((p[0] + rad - xmin) // lat.hx) + 2))
+    rows = np.arange(max(0, int((p[1] - rad - ymin) // lat.hy)), min(lat.ny, int((p[1] + rad - ymin) // lat.hy) + 2))
+    nodes = (rows[:, None] * lat.nx + cols[None]).ravel()
+    q = lat.nodes[nodes]
+    j = np.clip(((q[:, 0] - m.origin[0]) // m.resolution).astype(np.intp), 0, m.width - 1)
+    i = np.clip(((q[:, 1] - m.origin[1]) // m.resolution).astype(np.intp), 0, m.height - 1)
+    keep = ~prep.unsafe[i, j]
+    nodes, q = nodes[keep], q[keep]
+    for k in np.argsort(np.hypot(*(q - p).T), kind="stable"):
+        seg = np.stack([p, q[k]])
+        if _clearance(prep, seg) > margin:
+            return int(nodes[k])
+    return None
+
+
 def _penalty_discs(prep: PreparedMap, path: np.ndarray, reach: float) -> np.ndarray:
     """The discs (inflated by the robot radius) within ``reach`` of the path: the smoother keeps out of them."""
     d = inflate(prep.discs, prep.robot_radius)
@@ -316,8 +337,7 @@ def plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float =
     try:
         t1 = time.perf_counter()
         timings = {"field": (t1 - t0) * 1e3}
-        entry = lambda p: raster_entry_node(lat, p, prep.unsafe, m.resolution, m.origin[:2], lat.entry_radius())
-        s_node, t_node = entry(start), entry(goal)
+        s_node, t_node = _entry_node(prep, start, planner.guard_margin), _entry_node(prep, goal, planner.guard_margin)
         grid_path = None
         if s_node is not None and t_node is not None:
             dist, pred = shortest_path(lat, graph, t_node, s_node, lam)
