@@ -1,9 +1,13 @@
 # Parameters of the metric_planner node (ros2 run metric_planner_ros metric_planner_node
 #   --ros-args --params-file config/metric_planner.yaml).
-# Every parameter can be changed at runtime (ros2 param set /metric_planner NAME VALUE);
+# Every parameter but autostart can be changed at runtime (ros2 param set /metric_planner NAME VALUE);
 # invalid values are rejected with a reason and leave the node as it was.
-metric_planner:
+# The key /**/metric_planner applies this file to the node in any namespace (-r __ns:=/r1).
+/**/metric_planner:
   ros__parameters:
+    # Managed (lifecycle) node: configure and activate at start-up. false: stay unconfigured until a
+    # lifecycle manager (or any client of ~/change_state) drives it. Read once, at start-up.
+    autostart: true
     # Frame of every input and output. Messages in another frame are rejected (no tf here).
     global_frame: map
     # Map rectangle [xmin, xmax, ymin, ymax] (m). Start and goal must lie inside it.

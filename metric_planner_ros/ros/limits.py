@@ -14,6 +14,22 @@ LIMIT_EXCEEDED = 'LIMIT_EXCEEDED'
 # A MarkerArray may carry at most this many markers per allowed obstacle (plus one, for a
 # leading DELETEALL): the work of reading a message is bounded before it is looked at.
 MARKERS_PER_OBSTACLE = 4
+# ... and it is refused on its serialized size, before rclpy deserialises it (the obstacles
+# subscription is raw), above MARKER_ARRAY_OVERHEAD + MARKER_BYTES x that many markers.
+# Why MARKER_BYTES = 1 KiB is safe: a Marker's fixed fields serialize (CDR) to 221 bytes with empty
+# strings and sequences, and a disc marker as metric_planner_scene sends it (frame 'map', ns
+# 'scene') to 232 bytes. So a message within the marker-count limit is refused by its size only if
+# its markers average more than ~800 bytes of names, text, points, colours or mesh data each, which
+# no disc needs; and a message of more markers than the count limit that passes the size check is
+# still refused by the count, after a deserialisation bounded by the size (1 MiB at max_obstacles 256).
+MARKER_BYTES = 1024
+MARKER_ARRAY_OVERHEAD = 8          # CDR encapsulation header + the sequence length
+
+
+def marker_array_limits(max_obstacles: int) -> tuple[int, int]:
+    """(most markers, most serialized bytes) of an obstacles MarkerArray the node reads."""
+    markers = MARKERS_PER_OBSTACLE * int(max_obstacles) + 1
+    return markers, MARKER_ARRAY_OVERHEAD + MARKER_BYTES * markers
 
 
 class PlanTimeModel:

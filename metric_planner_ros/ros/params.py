@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
 from metric_planner_ros.ros.conversions import MAX_COORDINATE
 
@@ -82,6 +83,23 @@ PARAMETERS = {
 
 class ConfigError(ValueError):
     """A parameter value the node cannot use."""
+
+
+def declare_all(node) -> dict:
+    """Declare every parameter of PARAMETERS on ``node``; returns {name: problem} for refused overrides.
+
+    An override that its descriptor refuses (wrong type, out of range) does not raise here: the
+    parameter is declared with its default and the problem is returned, so the lifecycle
+    ``configure`` transition can fail with that reason (and a valid value set later clears it).
+    """
+    problems = {}
+    for name, (default, desc) in PARAMETERS.items():
+        try:
+            node.declare_parameter(name, default, desc)
+        except (InvalidParameterValueException, InvalidParameterTypeException) as e:
+            problems[name] = f"parameter '{name}': {e}".replace('\n', ' ')
+            node.declare_parameter(name, default, desc, ignore_override=True)
+    return problems
 
 
 def resolve_data_path(path: str) -> Path:

@@ -41,29 +41,56 @@ def never_raises(method):
     callback refuses the change with the exception as its reason. The undecorated callback stays
     reachable as ``__wrapped__`` (the reliability tests call it, so an error the net would hide still
     fails them).
+
+    Shutdown: the callback passes the node's ``_gate`` (shutdown.CallbackGate). Once it is closed,
+    callbacks return that same fallback answer at once, and an exception raised while the node is
+    ending (a destroyed handle, a dead context) is not an error: it is dropped silently.
     """
     @functools.wraps(method)
     def wrapper(self, *args):
+        gate = getattr(self, '_gate', None)
+        if gate is not None and not gate.enter():
+            return _fallback(self, method, args, 'the node is shutting down')
+        if gate is not None and _ending(self, gate):     # Ctrl-C: rclpy has shut the context down already
+            gate.leave()
+            return _fallback(self, method, args, 'the node is shutting down')
         try:
             return method(self, *args)
         except Exception as e:  # noqa: BLE001 - the node must keep serving
             text = f'{method.__name__}: unexpected {type(e).__name__}: {e}'.replace('\n', ' ')
-            try:
-                self.get_logger().error(text)
-            except Exception:  # noqa: BLE001 - logging itself failed (shutdown); stay silent
-                pass
-            for a in args:
-                if isinstance(a, GetPlan.Response):
-                    try:
-                        a.plan = PathMsg()
-                        a.plan.header.frame_id = self._cfg['global_frame']
-                    except Exception:  # noqa: BLE001
-                        pass
-                    return a
-            if method.__name__ == '_on_set_parameters':
-                return SetParametersResult(successful=False, reason=text)
-            return None
+            if not _ending(self, gate):
+                try:
+                    self.get_logger().error(text)
+                except Exception:  # noqa: BLE001 - logging itself failed (shutdown); stay silent
+                    pass
+            return _fallback(self, method, args, text)
+        finally:
+            if gate is not None:
+                gate.leave()
     return wrapper
+
+
+def _ending(node, gate) -> bool:
+    """The node is being shut down (its gate is closed, or its context is no longer valid)."""
+    try:
+        return (gate is not None and gate.closed) or not node.context.ok()
+    except Exception:  # noqa: BLE001 - no context any more
+        return True
+
+
+def _fallback(node, method, args, reason: str):
+    """The answer of a callback that could not run: an empty plan, a refused parameter change, or nothing."""
+    for a in args:
+        if isinstance(a, GetPlan.Response):
+            try:
+                a.plan = PathMsg()
+                a.plan.header.frame_id = node._cfg['global_frame']
+            except Exception:  # noqa: BLE001
+                pass
+            return a
+    if method.__name__ == '_on_set_parameters':
+        return SetParametersResult(successful=False, reason=reason)
+    return None
 
 
 def spin_resilient(executor, node) -> None:
@@ -72,11 +99,13 @@ def spin_resilient(executor, node) -> None:
     The node's callbacks catch their own errors; this is the second line (e.g. rclpy failing to
     send a response to a client that vanished).
     """
-    while rclpy.ok():
+    while rclpy.ok(context=node.context):
         try:
             executor.spin()
             return
         except (KeyboardInterrupt, ExternalShutdownException):
             raise
         except Exception as e:  # noqa: BLE001 - keep serving
+            if not node.context.ok():    # the context was shut down under the executor (SIGTERM): the end
+                return
             node.get_logger().error(f'executor: {type(e).__name__}: {e}; still spinning')

@@ -4,7 +4,9 @@ Publishes the scene's obstacles (``obstacles``: a DELETEALL marker, then one CYL
 its start (``initialpose``) and its goal (``goal_pose``), after waiting until the planner's
 subscriptions are matched; exits 0 once every message is acknowledged (reliable QoS), non-zero
 with a message on a bad file or a timeout. ``--wait-plan`` also waits for the plan the node
-publishes in response and exits 1 if it is a failed (empty) plan.
+publishes in response and exits 1 if it is a failed (empty) plan. The node's inputs are a stream
+(latest wins), so the three messages may be answered by fewer plans: the scene's plan is the one
+whose diagnostics complete the count of answered inputs (1 + ``skipped_revisions`` each).
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import rclpy
 import rclpy.duration
 import rclpy.time
 import rclpy.utilities
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -67,11 +70,12 @@ def _job(node, opts, scene) -> int:
         'initialpose': node.create_publisher(PoseWithCovarianceStamped, 'initialpose', INPUT_QOS),
         'goal_pose': node.create_publisher(PoseStamped, 'goal_pose', INPUT_QOS),
     }
-    plans = []
+    plans, diags = [], []
     if opts.wait_plan:
         node.create_subscription(Path, 'plan', plans.append,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        node.create_subscription(DiagnosticArray, 'diagnostics', diags.append, 10)
     deadline = time.monotonic() + opts.timeout
     while not all(_matched(node, t, opts.node) for t in pubs):
         if time.monotonic() > deadline:
@@ -83,7 +87,8 @@ def _job(node, opts, scene) -> int:
         rclpy.spin_once(node, timeout_sec=0.05)
     # A matched subscription seen in the graph can still be a moment away from matching
     # our writer; wait for the publisher side too.
-    while not all(p.get_subscription_count() > 0 for p in pubs.values()):
+    while not all(p.get_subscription_count() > 0 for p in pubs.values()) or \
+            (opts.wait_plan and not node.count_publishers(node.resolve_topic_name('diagnostics'))):
         if time.monotonic() > deadline:
             print('metric_planner_scene: timed out waiting for publishers to match', file=sys.stderr)
             return EXIT_FAILED
@@ -104,16 +109,11 @@ def _job(node, opts, scene) -> int:
           f'start {scene.start.tolist()}, goal {scene.goal.tolist()}) in frame {opts.frame!r}')
 
     if opts.wait_plan:
-        # The node answers each of the three messages with one plan; the last is the scene's.
-        def fresh():
-            return [p for p in plans
-                    if rclpy.time.Time.from_msg(p.header.stamp).nanoseconds >= sent_at]
-        while len(fresh()) < len(pubs):
+        while (plan := _scene_plan(plans, diags, sent_at, set(pubs))) is None:
             if time.monotonic() > deadline:
                 print('metric_planner_scene: no plan received in time', file=sys.stderr)
                 return EXIT_FAILED
             rclpy.spin_once(node, timeout_sec=0.05)
-        plan = fresh()[-1]
         pts = conv.path_from_msg(plan)
         if len(pts) == 0:
             print('metric_planner_scene: the node published a failed (empty) plan; see its log',
@@ -121,6 +121,25 @@ def _job(node, opts, scene) -> int:
             return EXIT_FAILED
         print(f'metric_planner_scene: plan with {len(pts)} waypoints received')
     return EXIT_OK
+
+
+def _scene_plan(plans: list, diags: list, sent_at: int, sources: set):
+    """The plan that answers the last of our inputs, once it has arrived (else None).
+
+    Every answer to a topic input is a diagnostics status followed by a plan; a plan of coalesced
+    inputs counts them in ``skipped_revisions``. The k-th fresh answer's diagnostics go with the
+    k-th fresh plan."""
+    def fresh(msgs, stamp):
+        return [m for m in msgs if rclpy.time.Time.from_msg(stamp(m)).nanoseconds >= sent_at]
+    answered = 0
+    statuses = [{kv.key: kv.value for kv in a.status[0].values} for a in fresh(diags, lambda a: a.header.stamp)
+                if a.status]
+    for k, values in enumerate(v for v in statuses if v.get('source') in sources):
+        answered += 1 + int(values.get('skipped_revisions', 0) or 0)
+        if answered >= len(sources):
+            ours = fresh(plans, lambda p: p.header.stamp)
+            return ours[k] if len(ours) > k else None
+    return None
 
 
 if __name__ == '__main__':

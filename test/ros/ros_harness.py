@@ -75,10 +75,10 @@ def late_join(topics: dict, timeout=TIMEOUT):
 class Harness:
     """The planner node and a probe node, spun by one MultiThreadedExecutor in a thread."""
 
-    def __init__(self, **params):
+    def __init__(self, namespace: str = '', **params):
         overrides = [Parameter(k, value=v) for k, v in params.items()]
-        self.node = MetricPlannerNode(parameter_overrides=overrides)
-        self.probe = rclpy.create_node('metric_planner_probe')
+        self.node = MetricPlannerNode(parameter_overrides=overrides, namespace=namespace)
+        self.probe = rclpy.create_node('metric_planner_probe', namespace=namespace)   # relative names meet
         self.plans: list[PathMsg] = []
         self.diags: list[DiagnosticArray] = []
         self.fields: list[MarkerArray] = []
@@ -91,8 +91,9 @@ class Harness:
         p.create_subscription(PathMsg, 'plan', self.plans.append, qos_hist)
         p.create_subscription(MarkerArray, 'metric_field', self.fields.append, qos_hist)
         p.create_subscription(DiagnosticArray, 'diagnostics', self.diags.append, 100)
-        self.make_plan_client = p.create_client(GetPlan, '/metric_planner/make_plan')
-        self.set_params_client = p.create_client(SetParameters, '/metric_planner/set_parameters')
+        fqn = self.node.get_fully_qualified_name()         # /metric_planner, or /ns/metric_planner
+        self.make_plan_client = p.create_client(GetPlan, f'{fqn}/make_plan')
+        self.set_params_client = p.create_client(SetParameters, f'{fqn}/set_parameters')
         self.executor = MultiThreadedExecutor(num_threads=4)
         self.executor.add_node(self.node)
         self.executor.add_node(self.probe)

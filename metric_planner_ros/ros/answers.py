@@ -1,0 +1,129 @@
+"""Planning one state and publishing the node's answer: ``diagnostics``, ``plan`` and ``metric_field``.
+
+A mixin of :class:`metric_planner_ros.ros.node.MetricPlannerNode` (it uses the node's planner,
+configuration, budget and revisions). The publishers are lifecycle publishers: while the node is
+not active they drop everything, so an answer computed then is only logged.
+
+Every diagnostics status carries, besides the plan's own values: ``scene_revision``,
+``obstacles``, ``time_limit_ms``, ``time_limit_exceeded``, ``estimated_ms`` (when estimated),
+``skipped_revisions`` (inputs superseded since the previous plan, see stream.py) and
+``latency_ms`` (from the newest input's stamp to the publication).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from visualization_msgs.msg import Marker, MarkerArray
+
+from metric_planner_ros.core import Scene
+from metric_planner_ros.ros import conversions as conv
+from metric_planner_ros.ros.safety import Rejected
+
+
+class AnswersMixin:
+    """plan -> report (log + diagnostics) -> plan message -> metric field."""
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _base_scene(self, discs) -> Scene:
+        """The map and obstacles; start and goal are passed to the planner as overrides."""
+        b = self._cfg['bounds']
+        centre = [(b[0] + b[1]) / 2.0, (b[2] + b[3]) / 2.0]
+        return Scene(name='ros', bounds=tuple(b), start=np.array(centre), goal=np.array(centre),
+                     obstacles=conv.discs_array(discs))
+
+    def _plan(self, discs, start, goal, tolerance: float = 0.0):
+        t0 = time.perf_counter()
+        try:
+            result = self._planner.plan(self._base_scene(discs), start=np.asarray(start, dtype=float),
+                                        goal=np.asarray(goal, dtype=float), goal_tolerance=float(tolerance))
+        except ValueError as e:   # includes SceneError
+            return Rejected('INVALID_INPUT', str(e).replace('\n', ' '), start=start, goal=goal)
+        except Exception as e:  # noqa: BLE001 - the node keeps serving whatever the planner does
+            self.get_logger().error(f'planner failed: {type(e).__name__}: {e}')
+            return Rejected('INVALID_INPUT', f'planner error: {type(e).__name__}: {e}', start=start, goal=goal)
+        timings = getattr(result, 'timings', None)
+        if isinstance(timings, dict):
+            timings['wall'] = (time.perf_counter() - t0) * 1e3     # as the node saw it (diagnostics: time_wall_ms)
+        else:
+            timings = {}
+        cfg = self._cfg
+        self._budget.observe(timings, conv.discs_array(discs), result.goal, cfg, self._graph_size(cfg['grid_size']),
+                             getattr(self._planner, 'cache_size', 1))
+        return result
+
+    def _report(self, result, source: str, estimate: float | None = None, stamp_ns: int | None = None,
+                skipped: int = 0) -> None:
+        """Log the result and publish its diagnostics (latency measured now, just before the plan goes out)."""
+        line = conv.plan_summary(result, source, revision=self._revision)
+        timings = getattr(result, 'timings', None) or {}
+        total_ms = max(float(timings.get('total', 0.0)), float(timings.get('wall', 0.0)))
+        limit_ms = 1e3 * self._cfg['max_planning_time']
+        over = total_ms > limit_ms
+        if result.success:
+            self.get_logger().info(line)
+            if not result.collision_free:
+                self.get_logger().warning(f'plan[{source}] is NOT collision-free (guard disabled?)')
+        else:
+            self.get_logger().warning(line)
+        if over:
+            self.get_logger().warning(f'plan[{source}] took {total_ms:.0f} ms, over max_planning_time '
+                                      f'{self._cfg["max_planning_time"]:g} s (the estimate learns from this)')
+        now = self.get_clock().now()
+        extra = {'scene_revision': self._revision, 'obstacles': len(self._discs),
+                 'time_limit_ms': limit_ms, 'time_limit_exceeded': over, 'skipped_revisions': int(skipped),
+                 'latency_ms': max(0.0, (now.nanoseconds - (now.nanoseconds if stamp_ns is None else stamp_ns)) / 1e6)}
+        if estimate is not None:
+            extra['estimated_ms'] = 1e3 * estimate
+        self._diag_pub.publish(conv.plan_result_to_diagnostics(result, now.to_msg(), source=source, extra=extra))
+
+    def _plan_msg(self, result):
+        path = result.path if result.success else np.zeros((0, 2))
+        return conv.path_to_msg(path, self._cfg['global_frame'], self.get_clock().now().to_msg())
+
+    def _answer(self, result, source: str, estimate=None, stamp_ns=None, skipped: int = 0, field: bool = True):
+        """Publish one answer: diagnostics, then the plan (and, with ``field``, the metric field).
+
+        Not active: nothing at all (not even the log line; a refusal has logged its warning already)."""
+        if not self._active:
+            return
+        msg = self._plan_msg(result)
+        self._report(result, source, estimate, stamp_ns, skipped)
+        self._plan_pub.publish(msg)
+        if field:
+            self._publish_field()
+
+    def _publish_field(self) -> None:
+        """Publish the metric field for the current obstacles and goal (cached per change)."""
+        cfg = self._cfg
+        key = (conv.discs_array(self._discs).tobytes(), self._goal.tobytes(), tuple(cfg['bounds']),
+               cfg['grid_size'], cfg['field_stride'], cfg['global_frame'], self._planner_gen)
+        if key != self._field_key:
+            stamp = self.get_clock().now().to_msg()
+            try:
+                scene = self._base_scene(self._discs).with_(goal=self._goal)
+                xs, ys = conv.field_lattice(cfg['bounds'], cfg['grid_size'], cfg['field_stride'])
+                G = self._planner.metric_field(scene, xs, ys)
+                msg = conv.metric_field_to_marker_array(xs, ys, G, cfg['global_frame'], stamp)
+            except Exception as e:  # noqa: BLE001 - a bad field must not take the node down
+                self.get_logger().warning(f'metric_field not available: {e}'.replace('\n', ' '))
+                msg = MarkerArray(markers=[Marker(ns='metric_field', action=Marker.DELETEALL)])
+                msg.markers[0].header.frame_id = cfg['global_frame']
+                msg.markers[0].header.stamp = stamp
+            self._field_key, self._field_msg = key, msg
+        self._field_pub.publish(self._field_msg)
+
+    def _replan_and_publish(self, source: str, stamp_ns=None, skipped: int = 0) -> None:
+        """Plan the committed state and publish the answer."""
+        estimate = self._estimate(self._discs, self._cfg, goal=self._goal, field=True)
+        result = self._plan(self._discs, self._start, self._goal)
+        self._answer(result, source, estimate, stamp_ns, skipped)
+
+    def _reject(self, source: str, reason: str, message: str, start=None, goal=None, stamp_ns=None,
+                skipped: int = 0) -> None:
+        """Refuse an input: warn, publish a failed plan (only while active), keep the state."""
+        self.get_logger().warning(f'{source}: {message}; state unchanged (scene revision {self._revision})')
+        self._answer(Rejected(reason, message, start=start, goal=goal), source, stamp_ns=stamp_ns, skipped=skipped,
+                     field=False)

@@ -1,0 +1,130 @@
+"""A stream of inputs, latest wins: the input callbacks store the newest state, one worker plans it.
+
+Receiving is decoupled from planning. An input callback validates its message against the *head*
+(the newest accepted state: pending, or already taken by the worker, or committed) and stores the
+result as the one pending state, replacing any older pending one; it never waits for a plan. The
+planning worker takes the pending state (all inputs accepted since its last take), commits it as
+one scene revision and plans it. Inputs that were superseded before the worker took them are
+counted (``Pending.skipped``, the ``skipped_revisions`` of that plan's diagnostics). Nothing is
+queued: the inbox holds at most one pending state, whatever the input rate.
+
+Latency: every pending state carries the stamp of its newest input (the message's
+``header.stamp``; its receipt time when the stamp is zero or later than the receipt, e.g. a skewed
+clock); ``latency_ms`` is the time from that stamp to the publication of the plan.
+"""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+CHANGES = ('discs', 'start', 'goal')
+
+
+@dataclass(frozen=True)
+class InputState:
+    """The world the node plans on: obstacle discs keyed by marker (ns, id), start and goal."""
+
+    discs: dict
+    start: np.ndarray
+    goal: np.ndarray
+
+    def with_(self, **changes) -> 'InputState':
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Pending:
+    """The newest accepted state not yet planned, and what led to it since the worker's last take."""
+
+    state: InputState
+    source: str            # the newest input's source ('obstacles', 'goal_pose', 'initialpose')
+    changes: frozenset     # which of CHANGES differ from the state the worker took last
+    inputs: int            # accepted inputs merged into this state (>= 1)
+    stamp_ns: int          # the newest input's stamp (ROS time, ns)
+
+    @property
+    def skipped(self) -> int:
+        """Inputs superseded before planning (each was a state of its own, never planned)."""
+        return self.inputs - 1
+
+
+class Inbox:
+    """The head state and at most one pending state, under one short lock.
+
+    Callers that validate an input against ``head`` and then ``put`` hold ``lock`` across both, so
+    a concurrent ``reset`` (a new default_scene) cannot slip in between.
+    """
+
+    def __init__(self):
+        self.lock = threading.RLock()
+        self._head: InputState | None = None
+        self._pending: Pending | None = None
+        self.accepted = 0          # inputs accepted since construction
+        self.superseded = 0        # of them, superseded before planning (or dropped by a reset)
+
+    @property
+    def head(self) -> InputState | None:
+        """The newest accepted state (None while the node is unconfigured)."""
+        with self.lock:
+            return self._head
+
+    def reset(self, state: InputState | None) -> int:
+        """A new base state (configure, a new default_scene, cleanup): drop the pending one.
+
+        Returns how many accepted inputs were dropped unplanned (counted as superseded)."""
+        with self.lock:
+            dropped = self._pending.inputs if self._pending is not None else 0
+            self.superseded += 1 if dropped else 0     # the others were counted when superseded
+            self._head, self._pending = state, None
+            return dropped
+
+    def put(self, state: InputState, source: str, changes, stamp_ns: int) -> Pending:
+        """Store an accepted input's state as the newest (it supersedes any pending one)."""
+        with self.lock:
+            old = self._pending
+            if old is not None:
+                self.superseded += 1
+            self._pending = Pending(state, source, frozenset(changes) | (old.changes if old else frozenset()),
+                                    (old.inputs if old else 0) + 1, int(stamp_ns))
+            self._head = state
+            self.accepted += 1
+            return self._pending
+
+    def take(self) -> Pending | None:
+        """The pending state for the worker (None if nothing new); the head stays as it is."""
+        with self.lock:
+            pending, self._pending = self._pending, None
+            return pending
+
+    def revert(self, state: InputState) -> None:
+        """The worker refused what it took: unless a newer input is pending, the head is ``state`` again."""
+        with self.lock:
+            if self._pending is None:
+                self._head = state
+
+    def snapshot(self) -> tuple:
+        """Comparable summary: (accepted, superseded, pending inputs and state or None)."""
+        with self.lock:
+            p = self._pending
+            pending = None if p is None else (p.inputs, p.source, tuple(sorted(p.changes)), dict(p.state.discs),
+                                              tuple(p.state.start.tolist()), tuple(p.state.goal.tolist()))
+            return self.accepted, self.superseded, pending
+
+
+def stamp_to_ns(stamp) -> int:
+    """A builtin_interfaces/Time as nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def input_stamp_ns(stamps, received_ns: int) -> int:
+    """The newest non-zero stamp (ns) of an input, or its receipt time when there is none or it is in the future."""
+    newest = max((stamp_to_ns(s) for s in stamps), default=0)
+    return newest if 0 < newest <= received_ns else int(received_ns)
+
+
+def inside_map(xy, bounds) -> bool:
+    """The closed map rectangle [xmin, xmax, ymin, ymax] contains ``xy`` (the planner's own rule)."""
+    xmin, xmax, ymin, ymax = bounds
+    return bool(xmin <= xy[0] <= xmax and ymin <= xy[1] <= ymax)
