@@ -253,6 +253,28 @@ class SceneTables:
         self._by_dtype: dict = {}
         self._bins: dict = {}
 
+    def supports(self, cutoff_log: float):
+        """(r2, g2) per keypoint: the squared distance from the keypoint (r2) and from the goal (g2) beyond
+        which none of its terms is above exp(cutoff_log) (``_support2``; the goal keypoint's g2 capped by
+        its window). The kernel skips a keypoint on any block farther than that."""
+        wg, wo = self.arrays(np.float64)[4:6]
+        r2 = _support2(wo, self.co, self.hp, cutoff_log)
+        g2 = _support2(wg, self.cg, self.hp, cutoff_log)
+        if self.reach > 0 and len(g2):
+            g2[-1] = min(g2[-1], self.reach ** 2 * (1.0 + 1e-4))
+        return r2, g2
+
+    def changed_keypoints(self, other: "SceneTables") -> np.ndarray | None:
+        """Indices of the keypoints whose position or tables differ from ``other``'s (same keypoint count,
+        goal and window), or None when the two scenes are not comparable that way."""
+        if other.K != self.K or not np.array_equal(other.goal, self.goal) or other.reach != self.reach:
+            return None
+        diff = np.any(self.keypoints != other.keypoints, axis=1)
+        for a, b in ((self.wg, other.wg), (self.wo, other.wo), (self.hp, other.hp), (self.cg, other.cg),
+                     (self.co, other.co), (self.blend, other.blend)):
+            diff |= np.any((a != b).reshape(self.K, -1), axis=1)
+        return np.flatnonzero(diff)
+
     def candidates(self, starts, ends, px, py, cutoff_log: float):
         """Per block the keypoints ``_compose`` visits (CSR): all of them without a cut-off or for a few
         keypoints, else those whose supports (``_support2``) can reach the block (``_candidates``)."""
@@ -261,11 +283,7 @@ class SceneTables:
             return np.arange(nb + 1, dtype=np.int64) * self.K, np.tile(np.arange(self.K, dtype=np.int64), nb)
         key = float(cutoff_log)
         if key not in self._bins:
-            wg, wo = self.arrays(np.float64)[4:6]
-            r2 = _support2(wo, self.co, self.hp, cutoff_log)
-            g2 = _support2(wg, self.cg, self.hp, cutoff_log)
-            if self.reach > 0:
-                g2[-1] = min(g2[-1], self.reach ** 2 * (1.0 + 1e-4))
+            r2, g2 = self.supports(cutoff_log)
             goal_idx = np.flatnonzero(g2 > 0)
             kx, ky = self.keypoints[:, 0], self.keypoints[:, 1]
             x0, y0 = float(kx.min()), float(ky.min())

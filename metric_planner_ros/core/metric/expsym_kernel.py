@@ -4,7 +4,8 @@
 serves two kernels:
 
 * ``lattice_metric``: the planner's lattice (fast-math, ``metric.fexp``, vectorised), writing the
-  bounded H and G = (gxx, gxy, gyy) in lattice order;
+  bounded H and G = (gxx, gxy, gyy) in lattice order, block by block (all of them, or only the
+  blocks an incremental update recomputes);
 * ``metric_length``: Eq. (path_cost) of a sampled polyline, Σ_q sqrt(d_qᵀ G(q) d_q), in IEEE
   float64 with libm's exp (the "exact" cost of every returned path), with ``path_samples``
   giving the midpoint samples (every sub-step ≤ ``step``).
@@ -52,35 +53,45 @@ _bounded_expsym_exact = _make_bounded_expsym(math.exp, False)
 
 
 @njit_fast
-def lattice_metric(hc, perm, h_max, h_out, gxx, gxy, gyy, starts, ends, live):
+def _lattice_metric(hc, perm, h_max, h_out, gxx, gxy, gyy, starts, ends, live, tile_lo):
     """Bound the unbounded H rows hc (3, P), given in tile order, into h_out[perm] (float64) and write
-    G = ExpSym(H) there (gxx, gxy, gyy): the lattice stage of the planner, in one pass. Blocks
-    [starts[b], ends[b]) that are not ``live`` hold H = 0 exactly: G = I is written without computing it.
-    Returns the smallest eigenvalue of H over the lattice (G's is its exp: the A* heuristic's bound)."""
-    P = perm.shape[0]
-    tmp = np.empty((6, P))
+    G = ExpSym(H) there (gxx, gxy, gyy), for the points of the blocks [starts[b], ends[b]) only (the
+    other entries of the outputs are left as they are). Blocks that are not ``live`` hold H = 0
+    exactly: G = I is written without computing it. tile_lo[b] = min(0, smallest eigenvalue of H on
+    block b)."""
     inv2 = 1.0 / (h_max * h_max)
-    lo = 0.0
+    B = 0
     for b in range(starts.shape[0]):
+        B = max(B, ends[b] - starts[b])
+    tmp = np.empty((6, B))
+    for b in range(starts.shape[0]):
+        a0, n = starts[b], ends[b] - starts[b]
+        lo = 0.0
         if live[b]:
-            for i in range(starts[b], ends[b]):
+            for i in range(n):
                 (tmp[0, i], tmp[1, i], tmp[2, i],
-                 tmp[3, i], tmp[4, i], tmp[5, i]) = _bounded_expsym_fast(np.float64(hc[0, i]), np.float64(hc[1, i]),
-                                                                          np.float64(hc[2, i]), inv2)
+                 tmp[3, i], tmp[4, i], tmp[5, i]) = _bounded_expsym_fast(np.float64(hc[0, a0 + i]),
+                                                                          np.float64(hc[1, a0 + i]),
+                                                                          np.float64(hc[2, a0 + i]), inv2)
                 a, c = tmp[0, i], tmp[2, i]
                 lo = min(lo, 0.5 * (a + c) - math.sqrt(0.25 * (a - c) * (a - c) + tmp[1, i] * tmp[1, i]))
         else:
-            for i in range(starts[b], ends[b]):
+            for i in range(n):
                 tmp[0, i], tmp[1, i], tmp[2, i], tmp[3, i], tmp[4, i], tmp[5, i] = 0.0, 0.0, 0.0, 1.0, 0.0, 1.0
-    for i in range(P):
-        j = perm[i]
-        h_out[j, 0] = tmp[0, i]
-        h_out[j, 1] = tmp[1, i]
-        h_out[j, 2] = tmp[2, i]
-        gxx[j] = tmp[3, i]
-        gxy[j] = tmp[4, i]
-        gyy[j] = tmp[5, i]
-    return lo
+        tile_lo[b] = lo
+        for i in range(n):
+            j = perm[a0 + i]
+            h_out[j, 0], h_out[j, 1], h_out[j, 2] = tmp[0, i], tmp[1, i], tmp[2, i]
+            gxx[j], gxy[j], gyy[j] = tmp[3, i], tmp[4, i], tmp[5, i]
+
+
+def lattice_metric(hc, perm, h_max, h_out, gxx, gxy, gyy, starts, ends, live, tile_lo=None) -> float:
+    """The planner's lattice stage in one pass (``_lattice_metric``) over the blocks [starts, ends);
+    returns the smallest eigenvalue of H over them, at most 0 (G's is its exp: the A* heuristic's
+    bound). ``tile_lo`` (optional, one float per block) receives each block's."""
+    lo = np.empty(len(starts)) if tile_lo is None else tile_lo
+    _lattice_metric(hc, perm, float(h_max), h_out, gxx, gxy, gyy, starts, ends, live, lo)
+    return float(lo.min()) if len(lo) else 0.0
 
 
 @njit

@@ -92,9 +92,9 @@ class MetricField:
         """The scene's compiled Composer tables, or None on the torch path."""
         return self._router(obstacles, goal) if self.compiled else None
 
-    def lattice(self, tables: SceneTables | None, obstacles, goal, points: np.ndarray, tiles):
+    def lattice(self, tables: SceneTables | None, obstacles, goal, points: np.ndarray, tiles) -> "LatticeField":
         """Bounded H (P,3), G = (gxx, gxy, gyy) at lattice points (P,2), float64, and a lower bound of G's
-        eigenvalues over them.
+        eigenvalues over them (``LatticeField``).
 
         ``tiles`` = (perm, ranges, points[perm]) of ``composer_kernel.lattice_tiles`` (compiled path:
         the Composer runs in float32 tile by tile with the cut-off ``FIELD_CUTOFF``)."""
@@ -104,13 +104,50 @@ class MetricField:
             hc, live = compose_rows(tables, tile_pts, np.float32, ranges=ranges, cutoff=FIELD_CUTOFF, return_live=True)
             h = np.empty((P, 3))
             gxx, gxy, gyy = np.empty(P), np.empty(P), np.empty(P)
-            starts, ends = (np.array(v, dtype=np.int64) for v in zip(*ranges))
-            h_min = lattice_metric(hc, perm, self.h_max, h, gxx, gxy, gyy, starts, ends, live)
-            return h, gxx, gxy, gyy, math.exp(h_min) * (1.0 - 1e-9)
+            starts, ends = _range_arrays(ranges)
+            tile_lo = np.empty(len(ranges))
+            lattice_metric(hc, perm, self.h_max, h, gxx, gxy, gyy, starts, ends, live, tile_lo)
+            return LatticeField(h, gxx, gxy, gyy, tables, live, tile_lo)
         with torch.no_grad():
             h = self._model32.lie_field(torch.tensor(obstacles).float(), torch.tensor(goal).float(),
                                         torch.as_tensor(points).float()).double()
-            return (h.numpy(), *self.metric_components(h), self.eigen_floor(h))
+            return LatticeField(h.numpy(), *self.metric_components(h), None, None, None, self.eigen_floor(h))
+
+    def lattice_update(self, prev: "LatticeField", tables: SceneTables | None, tiles):
+        """The lattice field of a scene that differs from ``prev``'s in a few keypoints (discs moved, resized):
+        only the tiles that a changed keypoint's kernels reach, before or after the change (``supports``), are
+        composed again; every other tile keeps its values, which are bit-identical to a full ``lattice``
+        (a tile's sum runs over its live keypoints in index order, and no changed one is live there).
+        Returns (LatticeField, changed keypoints, recomputed tiles), or None when it does not apply (torch
+        path, another goal or keypoint count)."""
+        if tables is None or prev.tables is None:
+            return None
+        changed = tables.changed_keypoints(prev.tables)
+        if changed is None:
+            return None
+        perm, ranges, tile_pts = tiles
+        starts, ends = _range_arrays(ranges)
+        dirty = np.zeros(len(ranges), dtype=bool)
+        if len(changed):
+            boxes = _tile_boxes(tile_pts, starts)
+            cut = math.log(FIELD_CUTOFF)
+            for tab in (prev.tables, tables):
+                r2, g2 = tab.supports(cut)
+                dirty |= _boxes_within(boxes, tab.keypoints[changed], r2[changed])
+                g_changed = g2[changed]
+                if np.any(g_changed > 0):
+                    dirty |= _boxes_within(boxes, tab.goal.reshape(1, 2), g_changed.max(keepdims=True))
+        out = LatticeField(prev.h.copy(), prev.gxx.copy(), prev.gxy.copy(), prev.gyy.copy(), tables,
+                           prev.live.copy(), prev.tile_lo.copy())
+        idx = np.flatnonzero(dirty)
+        if len(idx):
+            hc, live = compose_rows(tables, tile_pts, np.float32, ranges=[ranges[i] for i in idx],
+                                    cutoff=FIELD_CUTOFF, return_live=True)
+            lo = np.empty(len(idx))
+            lattice_metric(hc, perm, self.h_max, out.h, out.gxx, out.gxy, out.gyy, starts[idx], ends[idx], live, lo)
+            out.live[idx], out.tile_lo[idx] = live, lo
+        out.lambda_min = _eigen_bound(out.tile_lo)
+        return out, len(changed), len(idx)
 
     @staticmethod
     def eigen_floor(h: torch.Tensor) -> float:
@@ -159,3 +196,38 @@ class MetricField:
         ranges = [(i, min(i + block, len(q))) for i in range(0, len(q), block)]
         h = compose_rows(tables, q, np.float64, ranges=ranges, cutoff=EXACT_CUTOFF if many else 0.0)
         return float(metric_length(h, d, self.h_max))
+
+
+class LatticeField:
+    """The field on the planner's lattice: bounded H (P,3), G = (gxx, gxy, gyy) (P,), float64, and
+    ``lambda_min``, a lower bound of G's eigenvalues over the lattice. Compiled path: also the scene's
+    tables and, per tile, whether any term was live and min(0, smallest eigenvalue of H) (what
+    ``MetricField.lattice_update`` needs)."""
+
+    def __init__(self, h, gxx, gxy, gyy, tables, live, tile_lo, lambda_min: float | None = None):
+        self.h, self.gxx, self.gxy, self.gyy = h, gxx, gxy, gyy
+        self.tables, self.live, self.tile_lo = tables, live, tile_lo
+        self.lambda_min = _eigen_bound(tile_lo) if lambda_min is None else lambda_min
+
+
+def _eigen_bound(tile_lo: np.ndarray) -> float:
+    """exp of the smallest per-tile eigenvalue bound of H (each <= 0), shrunk by 1e-9 (rounding)."""
+    return math.exp(float(tile_lo.min()) if len(tile_lo) else 0.0) * (1.0 - 1e-9)
+
+
+def _range_arrays(ranges):
+    return tuple(np.array(v, dtype=np.int64) for v in zip(*ranges)) if ranges else (np.zeros(0, np.int64),) * 2
+
+
+def _tile_boxes(tile_pts: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """(T, 4) xlo, xhi, ylo, yhi of each tile (tiles are consecutive runs of tile_pts from ``starts``)."""
+    lo = np.minimum.reduceat(tile_pts, starts, axis=0)
+    hi = np.maximum.reduceat(tile_pts, starts, axis=0)
+    return np.column_stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]])
+
+
+def _boxes_within(boxes: np.ndarray, centres: np.ndarray, r2: np.ndarray) -> np.ndarray:
+    """Per box: whether any centre c_k lies within squared distance r2[k] of it (the kernel's block test)."""
+    dx = np.maximum(np.maximum(boxes[:, None, 0] - centres[None, :, 0], centres[None, :, 0] - boxes[:, None, 1]), 0.0)
+    dy = np.maximum(np.maximum(boxes[:, None, 2] - centres[None, :, 1], centres[None, :, 1] - boxes[:, None, 3]), 0.0)
+    return np.any(dx * dx + dy * dy <= r2[None, :], axis=1)

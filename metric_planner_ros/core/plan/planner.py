@@ -2,7 +2,9 @@
 
 One request, each stage timed (``PlanResult.timings``, milliseconds):
 
-  field   H and G = exp(H) from the network on the half-spacing lattice (``metric.field``; cached per scene);
+  field   H and G = exp(H) from the network on the half-spacing lattice (``metric.field``; cached per scene;
+          when only a few discs changed since the last scene, only the tiles their kernels reach are
+          recomputed: ``MetricField.lattice_update``, ``MetricPlanner.last_field_update``);
   graph   Simpson edge costs under G, minus the edges the geometric guard removes (``plan.graph``,
           ``plan.collision``; cached with the field);
   search  A* from the goal's node to the start's, with an admissible heuristic from the field's smallest
@@ -61,6 +63,7 @@ _OPTION_RULES = {   # option -> (check, what a valid value is)
                            "an int in [121, 1e8]"),
     "refine_points": (lambda v: isinstance(v, int) and not isinstance(v, bool) and 8 <= v <= 4096,
                       "an int in [8, 4096]"),
+    "incremental": (lambda v: isinstance(v, bool), "a bool"),
 }
 
 
@@ -72,6 +75,18 @@ class _Prepared:
         self.tables = tables          # the scene's compiled Composer tables, or None on the torch path
         self.lambda_min = lambda_min  # smallest eigenvalue of G on the lattice: the A* heuristic's scale²
         self.goal_node = None         # (entry node of the goal,) once computed
+
+
+class FieldUpdate:
+    """How the last preparation computed its lattice field: ``mode`` "full", "incremental" or "cached";
+    ``changed`` keypoints (discs whose tables differ from the previous scene's) and the ``tiles``
+    recomputed out of ``of`` (incremental mode)."""
+
+    def __init__(self, mode: str, changed: int = 0, tiles: int = 0, of: int = 0):
+        self.mode, self.changed, self.tiles, self.of = mode, changed, tiles, of
+
+    def __repr__(self) -> str:
+        return f"FieldUpdate({self.mode}, changed={self.changed}, tiles={self.tiles}/{self.of})"
 
 
 class MetricPlanner:
@@ -93,7 +108,10 @@ class MetricPlanner:
         self.disc_resolution = 3.0    # > 0: the lattice spacing is at most (smallest radius) / disc_resolution
         self.max_lattice_points = 2049 * 2049
         self.refine_points = 64       # the smoother resamples the grid path to at most this many points
+        self.incremental = True       # a scene that differs from the last one in a few discs updates its field
         self.field = MetricField(self.model)
+        self._base: tuple | None = None   # (key without the obstacles, LatticeField) of the last field computed
+        self.last_field_update = FieldUpdate("full")
         self._lattices: dict[tuple, Lattice] = {}
         self._cache: OrderedDict[tuple, _Prepared] = OrderedDict()
         self.configure(**options)
@@ -136,7 +154,7 @@ class MetricPlanner:
         for k, v in options.items():
             setattr(self, k, int(v) if k in ("grid_size", "neighbourhood", "search_stride") else v)
         if options:
-            self._cache.clear()
+            self.clear_cache()
 
     @property
     def compiled(self) -> bool:
@@ -146,6 +164,7 @@ class MetricPlanner:
     def clear_cache(self) -> None:
         """Forget every cached per-scene field and graph (the next plan on any scene starts cold)."""
         self._cache.clear()
+        self._base = None
 
     # ------------------------------------------------------------------ metric
     def metric_fn(self, scene: Scene, goal=None):
@@ -212,18 +231,31 @@ class MetricPlanner:
         return self._lattices[key]
 
     def _prepare(self, scene: Scene, goal: np.ndarray, lat: Lattice) -> _Prepared:
-        key = (scene.key(), goal.tobytes(), lat.nx, lat.ny, self.neighbourhood, self.guard, self.guard_margin,
-               self.robot_radius, self.field_resolution, self.search_stride, self.compiled)
+        base_key = (goal.tobytes(), lat.bounds, lat.nx, lat.ny, self.field_resolution, self.search_stride,
+                    self.compiled)
+        key = (scene.key(), *base_key, self.neighbourhood, self.guard, self.guard_margin, self.robot_radius)
         if key in self._cache:
             self._cache.move_to_end(key)
+            self.last_field_update = FieldUpdate("cached")
             return self._cache[key]
         t0 = time.perf_counter()
         # network at every node and edge midpoint (search_stride=2: that is the grid_size lattice), or at
         # the nodes only with log-Euclidean midpoints (search_stride=1, field_resolution="node")
         half = self.search_stride == 2 or self.field_resolution == "half"
         pts = lat.half_points if half else lat.nodes
+        tiles = lat.tiles(half, TILE)
         tables = self.field.tables(scene.obstacles, goal)
-        h, gxx, gxy, gyy, lambda_min = self.field.lattice(tables, scene.obstacles, goal, pts, lat.tiles(half, TILE))
+        update = None
+        if self.incremental and self._base is not None and self._base[0] == base_key:
+            update = self.field.lattice_update(self._base[1], tables, tiles)
+        if update is None:
+            lf = self.field.lattice(tables, scene.obstacles, goal, pts, tiles)
+            self.last_field_update = FieldUpdate("full", of=len(tiles[1]))
+        else:
+            lf, n_changed, n_tiles = update
+            self.last_field_update = FieldUpdate("incremental", n_changed, n_tiles, len(tiles[1]))
+        self._base = (base_key, lf)
+        h, gxx, gxy, gyy, lambda_min = lf.h, lf.gxx, lf.gxy, lf.gyy, lf.lambda_min
         if not half:       # midpoints: the mean of their nodes' H (whose eigenvalues are no smaller)
             h = lat.node_to_half(h)
             gxx, gxy, gyy = self.field.metric_components(torch.as_tensor(h))
