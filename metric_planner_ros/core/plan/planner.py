@@ -344,19 +344,11 @@ class MetricPlanner:
         verified = None if self.guard else clear_grid   # exact clearance of `path`, when already computed
         t_clear = 0.0                                     # time of exact clearance checks (reported as verify)
         if self.refine and self.refine_iters > 0 and len(grid_path) > 2:
-            cand = smooth(lat, prep.h_half, grid_path, discs if self.guard else np.zeros((0, 3)), self.refine_iters,
-                          self.search_stride, self.guard_margin, self.refine_points)
-            if cand is not None:
-                t_c = time.perf_counter()
-                clear_c = polyline_clearance(cand, discs)
-                t_clear = time.perf_counter() - t_c
-                ok_geom = clear_c > self.guard_margin if (self.guard or clear_grid > 0) else True
-                inside = np.all((cand[:, 0] >= bounds[0]) & (cand[:, 0] <= bounds[1]) &
-                                (cand[:, 1] >= bounds[2]) & (cand[:, 1] <= bounds[3]))
-                if ok_geom and inside:
-                    c_cost = self._exact_cost(prep, scene, goal, cand)
-                    if c_cost < cost_grid:
-                        path, cost, refined, verified = cand, c_cost, True, clear_c
+            got = self._smoothed(lat, prep, scene, goal, grid_path, discs, self.guard or clear_grid > 0)
+            if got is not None:
+                cand, clear_c, c_cost, t_clear = got
+                if c_cost < cost_grid:
+                    path, cost, refined, verified = cand, c_cost, True, clear_c
         timings["refine"] = (time.perf_counter() - t0 - t_clear) * 1e3
 
         t0 = time.perf_counter()
@@ -370,6 +362,62 @@ class MetricPlanner:
                                  "enable the geometric guard to exclude such paths")
         return PlanResult(free, free, reason, message, path, start, goal, cost=cost, cost_grid=cost_grid,
                           length=polyline_length(path), clearance=clearance, refined=refined, timings=timings)
+
+    def _smoothed(self, lat: Lattice, prep: _Prepared, scene: Scene, goal, path: np.ndarray, discs, keep_clear: bool):
+        """The smoother from ``path`` (endpoints fixed) on the prepared field, kept when it stays in the bounds
+        and (``keep_clear``) its exact clearance is > guard_margin: (path, clearance, exact cost, seconds spent
+        on the clearance), else None."""
+        cand = smooth(lat, prep.h_half, path, discs if self.guard else np.zeros((0, 3)), self.refine_iters,
+                      self.search_stride, self.guard_margin, self.refine_points)
+        if cand is None:
+            return None
+        t_c = time.perf_counter()
+        clear_c = polyline_clearance(cand, discs)
+        t_clear = time.perf_counter() - t_c
+        b = scene.bounds
+        inside = np.all((cand[:, 0] >= b[0]) & (cand[:, 0] <= b[1]) & (cand[:, 1] >= b[2]) & (cand[:, 1] <= b[3]))
+        if not inside or (keep_clear and clear_c <= self.guard_margin):
+            return None
+        return cand, clear_c, self._exact_cost(prep, scene, goal, cand), t_clear
+
+    def plan_from(self, scene: Scene, path) -> PlanResult:
+        """Refine a given path (a warm start, e.g. the previous plan) under this scene's metric: the smoother
+        from it, endpoints fixed, on the cached field, then the exact verification; the cheaper of the given and
+        the refined path is returned. Fails with NO_VALID_PATH when neither is clear of the (inflated) discs
+        by more than guard_margin or inside the bounds, INVALID_INPUT on a path that is not (N >= 2, 2) finite."""
+        t_start = time.perf_counter()
+        path = np.asarray(path, float)
+        if path.ndim != 2 or path.shape[1:] != (2,) or len(path) < 2 or not np.all(np.isfinite(path)):
+            res = failed("INVALID_INPUT", f"a warm start must be a finite (N >= 2, 2) polyline, got shape "
+                         f"{path.shape}", np.zeros(2), np.zeros(2))
+            return res
+        start, goal = path[0].copy(), path[-1].copy()
+        discs = inflate(scene.obstacles, self.robot_radius)
+        try:
+            lat = self._lattice(scene.bounds, scene.obstacles)
+        except ValueError as e:
+            return failed("INVALID_INPUT", str(e), start, goal)
+        prep = self._prepare(scene, goal, lat)
+        timings = {"field": prep.t_field, "graph": prep.t_graph}
+        t0 = time.perf_counter()
+        best = None
+        b = scene.bounds
+        inside = np.all((path[:, 0] >= b[0]) & (path[:, 0] <= b[1]) & (path[:, 1] >= b[2]) & (path[:, 1] <= b[3]))
+        clear_0 = polyline_clearance(path, discs)
+        if inside and clear_0 > self.guard_margin:
+            best = (path, clear_0, self._exact_cost(prep, scene, goal, path), False)
+        if self.refine and self.refine_iters > 0 and len(path) > 2:
+            got = self._smoothed(lat, prep, scene, goal, path, discs, True)
+            if got is not None and (best is None or got[2] < best[2]):
+                best = (got[0], got[1], got[2], True)
+        timings["refine"] = (time.perf_counter() - t0) * 1e3
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        if best is None:
+            return failed("NO_VALID_PATH", f"the warm start (clearance {clear_0:.4f}) could not be made clear of the "
+                          f"obstacles by more than {self.guard_margin}", start, goal, timings)
+        p, clearance, cost, refined = best
+        return PlanResult(True, True, "", "ok", p, start, goal, cost=cost, cost_grid=cost, length=polyline_length(p),
+                          clearance=clearance, refined=refined, timings=timings)
 
     def _search(self, lat: Lattice, prep: _Prepared, start, goal, discs) -> np.ndarray | None:
         """The grid geodesic start -> goal (start, nodes..., goal), or None when they are not connected."""

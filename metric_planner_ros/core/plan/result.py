@@ -28,6 +28,7 @@ class PlanResult:
     clearance: float = -math.inf    # exact min distance to the (inflated) disc rims
     refined: bool = False
     timings: dict[str, float] = field(default_factory=dict)  # milliseconds per stage
+    homotopy: str = ""              # ConsistentPlanner only: "new", "same", "kept" or "switched" (plan.consistency)
 
     def to_dict(self, with_path: bool = True) -> dict[str, Any]:
         def num(v):
@@ -38,6 +39,8 @@ class PlanResult:
              "cost": num(self.cost), "cost_grid": num(self.cost_grid), "length": num(self.length),
              "clearance": num(self.clearance), "refined": self.refined,
              "time_ms": self.timings.get("total", 0.0), "timings": dict(self.timings)}
+        if self.homotopy:
+            d["homotopy"] = self.homotopy
         if with_path:
             d["path"] = self.path.tolist()
         return d
