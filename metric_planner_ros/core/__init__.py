@@ -13,7 +13,9 @@ from .world.scene import (Problem, Scene, SceneError, default_scene, load_scene,
 
 _LAZY = {"CheckpointError": "metric.checkpoint", "load_checkpoint": "metric.checkpoint",
          "save_checkpoint": "metric.checkpoint", "MetricNet": "metric.model", "ModelConfig": "metric.model",
-         "REASONS": "plan.result", "MetricPlanner": "plan.planner", "PlanResult": "plan.result"}
+         "REASONS": "plan.result", "MetricPlanner": "plan.planner", "PlanResult": "plan.result",
+         "ConsistentPlanner": "plan.consistency", "OccupancyMap": "world.occupancy", "load_map": "world.occupancy",
+         "MapError": "world.occupancy"}
 
 __all__ = sorted(["Problem", "Scene", "SceneError", "default_scene", "load_scene", "load_suite", "save_scene",
                   "save_suite", *_LAZY])

@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 REASONS = ("START_OUTSIDE_MAP", "GOAL_OUTSIDE_MAP", "START_OCCUPIED", "GOAL_OCCUPIED", "NO_VALID_PATH",
-           "PATH_IN_COLLISION", "INVALID_INPUT")
+           "PATH_IN_COLLISION", "INVALID_INPUT",
+           "START_IN_UNKNOWN", "GOAL_IN_UNKNOWN")   # the last two: maps only (an unknown cell, allow_unknown off)
 
 
 @dataclass
