@@ -110,7 +110,10 @@ def planner_version() -> str:
     import hashlib
     h = hashlib.sha256()
     core = Path(__file__).resolve().parents[1]
-    files = sorted(p for d in ("world", "metric", "plan") for p in (core / d).glob("*.py"))
+    # modules a disc-scene evaluation never runs (maps, replanning streams) do not count
+    unused = {"map_planner.py", "map_collision.py", "consistency.py", "homotopy.py", "occupancy.py", "decompose.py",
+              "grid_geometry.py"}
+    files = sorted(p for d in ("world", "metric", "plan") for p in (core / d).glob("*.py") if p.name not in unused)
     for p in files + [core / "compile.py", core / "research" / "evaluate.py"]:
         h.update(str(p.relative_to(core)).encode() + p.read_bytes())
     return h.hexdigest()[:12]
