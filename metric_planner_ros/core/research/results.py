@@ -106,15 +106,34 @@ def source_commit() -> str:
 
 
 def planner_version() -> str:
-    """Short SHA-256 over the sources that determine evaluation results (world, metric, plan, evaluation)."""
+    """Short SHA-256 over the sources that determine evaluation results: the evaluation (``research/evaluate.py``,
+    ``research/suites.py``), the planner (``plan/planner.py``), the checkpoint loader, and every core module they
+    import at module level, transitively (lazy imports inside functions, such as the map planner's, do not
+    count: a disc-scene evaluation never runs them), plus ``compile.py``."""
+    import ast
     import hashlib
-    h = hashlib.sha256()
     core = Path(__file__).resolve().parents[1]
-    # modules a disc-scene evaluation never runs (maps, replanning streams) do not count
-    unused = {"map_planner.py", "map_collision.py", "consistency.py", "homotopy.py", "occupancy.py", "decompose.py",
-              "grid_geometry.py"}
-    files = sorted(p for d in ("world", "metric", "plan") for p in (core / d).glob("*.py") if p.name not in unused)
-    for p in files + [core / "compile.py", core / "research" / "evaluate.py"]:
+    todo = [core / "research" / "evaluate.py", core / "research" / "suites.py", core / "plan" / "planner.py",
+            core / "metric" / "checkpoint.py", core / "compile.py"]
+    seen: set = set()
+    while todo:
+        path = todo.pop()
+        if path in seen or not path.is_file():
+            continue
+        seen.add(path)
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.ImportFrom) and node.level > 0:
+                base = path.parent
+                for _ in range(node.level - 1):
+                    base = base.parent
+                parts = (node.module or "").split(".") if node.module else []
+                target = base.joinpath(*parts)
+                if target.with_suffix(".py").is_file():
+                    todo.append(target.with_suffix(".py"))
+                elif target.is_dir():            # from . import x / from .pkg import mod
+                    todo += [target / f"{a.name}.py" for a in node.names] + [target / "__init__.py"]
+    h = hashlib.sha256()
+    for p in sorted(seen):
         h.update(str(p.relative_to(core)).encode() + p.read_bytes())
     return h.hexdigest()[:12]
 

@@ -55,7 +55,7 @@ def suite_checks(ev: dict) -> list[tuple[str, bool]]:
     for suite in PAPER_SUITES:
         g = _s(ev, suite, "guarded")
         if g is not None:
-            out.append((f"{suite}: all succeed, median ratio ≤ 1.01",
+            out.append((f"{suite}: all succeed, median ratio ≤ 1.01 (our own check on the paper's suites, not issue 10's)",
                         g["success"] == g["feasible"] and (g["median_length_ratio"] or 9) <= 1.01))
     return out
 
@@ -76,7 +76,8 @@ def section_targets(ev: dict) -> list[str]:
                          f"({fe(s.get('min_crossing_deep_separation'))}) | {s['median_time_ms']:.0f} ms |")
     checks = suite_checks(ev)
     missed = [label for label, ok in checks if not ok]
-    lines += ["", f"Targets of issue 10 met by the shipped model: **{sum(ok for _, ok in checks)} of {len(checks)}**"
+    lines += ["", f"Checks met by the shipped model (issue 10's targets, plus our own check that the paper's suites "
+                  f"still all succeed with a median ratio ≤ 1.01): **{sum(ok for _, ok in checks)} of {len(checks)}**"
               + (f"; missed: {'; '.join(missed)}." if missed else ".")]
     return lines
 
