@@ -10,8 +10,11 @@
     autostart: true
     # Frame of every input and output. Messages in another frame are rejected (no tf here).
     global_frame: map
-    # Map rectangle [xmin, xmax, ymin, ymax] (m). Start and goal must lie inside it.
+    # Map rectangle [xmin, xmax, ymin, ymax] (m). Start and goal must lie inside it. Not used while a map
+    # (nav_msgs/OccupancyGrid on 'map') is there: then the map's own extent is the map.
     bounds: [-1.5, 1.5, -1.5, 1.5]
+    # On a map: unknown cells (-1) are free for planning (Nav2's allow_unknown); false: they are blocked.
+    allow_unknown: false
     # Lattice nodes per side of the planning graph (11..401).
     grid_size: 101
     # Graph connectivity, 8 or 16.
@@ -37,5 +40,8 @@
     max_grid_cells: 160801
     # most metric_field ellipses per message,
     max_field_markers: 10201
-    # and the planning-time budget in seconds (requests estimated to exceed it are refused).
+    # the planning-time budget in seconds (requests estimated to exceed it are refused; not on a map),
     max_planning_time: 2.0
+    # and the most cells (width * height) of a map: a larger one is refused, one over 1024 + this many
+    # bytes serialized before it is deserialised.
+    max_map_cells: 4000000

@@ -1,8 +1,9 @@
 """Planning one state and publishing the node's answer: ``diagnostics``, ``plan`` and ``metric_field``.
 
 A mixin of :class:`metric_planner_ros.ros.node.MetricPlannerNode` (it uses the node's planner,
-configuration, budget and revisions). The publishers are lifecycle publishers: while the node is
-not active they drop everything, so an answer computed then is only logged.
+configuration, budget and revisions; on a map, map_planning.MapMixin's preparation). The publishers
+are lifecycle publishers: while the node is not active they drop everything, so an answer computed
+then is only logged.
 
 Every diagnostics status carries, besides the plan's own values: ``scene_revision``,
 ``obstacles``, ``time_limit_ms``, ``time_limit_exceeded``, ``estimated_ms`` (when estimated),
@@ -18,6 +19,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from metric_planner_ros.core import Scene
 from metric_planner_ros.ros import conversions as conv
+from metric_planner_ros.ros.limits import LIMIT_EXCEEDED
 from metric_planner_ros.ros.safety import Rejected
 
 
@@ -34,13 +36,20 @@ class AnswersMixin:
         return Scene(name='ros', bounds=tuple(b), start=np.array(centre), goal=np.array(centre),
                      obstacles=conv.discs_array(discs))
 
-    def _plan(self, discs, start, goal, tolerance: float = 0.0):
+    def _plan(self, discs, start, goal, tolerance: float = 0.0, occupancy=None):
+        """Plan on ``discs`` (and on the map ``occupancy``, an OccupancyMap, when given); never raises."""
         t0 = time.perf_counter()
+        start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         try:
-            result = self._planner.plan(self._base_scene(discs), start=np.asarray(start, dtype=float),
-                                        goal=np.asarray(goal, dtype=float), goal_tolerance=float(tolerance))
-        except ValueError as e:   # includes SceneError
-            return Rejected('INVALID_INPUT', str(e).replace('\n', ' '), start=start, goal=goal)
+            if occupancy is None:
+                result = self._planner.plan(self._base_scene(discs), start=start, goal=goal,
+                                            goal_tolerance=float(tolerance))
+            else:
+                result = self._plan_on_map(occupancy, discs, start, goal, float(tolerance))
+        except ValueError as e:   # includes SceneError; on a map, a lattice over the planner's size limit
+            text = str(e).replace('\n', ' ')
+            return Rejected(LIMIT_EXCEEDED if 'max_lattice_points' in text else 'INVALID_INPUT', text,
+                            start=start, goal=goal)
         except Exception as e:  # noqa: BLE001 - the node keeps serving whatever the planner does
             self.get_logger().error(f'planner failed: {type(e).__name__}: {e}')
             return Rejected('INVALID_INPUT', f'planner error: {type(e).__name__}: {e}', start=start, goal=goal)
@@ -50,8 +59,9 @@ class AnswersMixin:
         else:
             timings = {}
         cfg = self._cfg
-        self._budget.observe(timings, conv.discs_array(discs), result.goal, cfg, self._graph_size(cfg['grid_size']),
-                             getattr(self._planner, 'cache_size', 1))
+        if occupancy is None:     # the time model is the grid planner's
+            self._budget.observe(timings, conv.discs_array(discs), result.goal, cfg,
+                                 self._graph_size(cfg['grid_size']), getattr(self._planner, 'cache_size', 1))
         return result
 
     def _report(self, result, source: str, estimate: float | None = None, stamp_ns: int | None = None,
@@ -77,6 +87,7 @@ class AnswersMixin:
                  'latency_ms': max(0.0, (now.nanoseconds - (now.nanoseconds if stamp_ns is None else stamp_ns)) / 1e6)}
         if estimate is not None:
             extra['estimated_ms'] = 1e3 * estimate
+        extra.update(self._map_report())
         self._diag_pub.publish(conv.plan_result_to_diagnostics(result, now.to_msg(), source=source, extra=extra))
 
     def _plan_msg(self, result):
@@ -96,29 +107,36 @@ class AnswersMixin:
             self._publish_field()
 
     def _publish_field(self) -> None:
-        """Publish the metric field for the current obstacles and goal (cached per change)."""
+        """Publish the metric field for the current obstacles, goal and map (cached per change)."""
         cfg = self._cfg
-        key = (conv.discs_array(self._discs).tobytes(), self._goal.tobytes(), tuple(cfg['bounds']),
-               cfg['grid_size'], cfg['field_stride'], cfg['global_frame'], self._planner_gen)
-        if key != self._field_key:
-            stamp = self.get_clock().now().to_msg()
-            try:
-                scene = self._base_scene(self._discs).with_(goal=self._goal)
-                xs, ys = conv.field_lattice(cfg['bounds'], cfg['grid_size'], cfg['field_stride'])
-                G = self._planner.metric_field(scene, xs, ys)
-                msg = conv.metric_field_to_marker_array(xs, ys, G, cfg['global_frame'], stamp)
-            except Exception as e:  # noqa: BLE001 - a bad field must not take the node down
-                self.get_logger().warning(f'metric_field not available: {e}'.replace('\n', ' '))
-                msg = MarkerArray(markers=[Marker(ns='metric_field', action=Marker.DELETEALL)])
-                msg.markers[0].header.frame_id = cfg['global_frame']
-                msg.markers[0].header.stamp = stamp
-            self._field_key, self._field_msg = key, msg
+        stamp = self.get_clock().now().to_msg()
+        try:
+            key = self._map_field_key() if self._map is not None else (
+                conv.discs_array(self._discs).tobytes(), self._goal.tobytes(), tuple(cfg['bounds']), cfg['grid_size'],
+                cfg['field_stride'], cfg['global_frame'], self._planner_gen)
+            if key != self._field_key:
+                self._field_key, self._field_msg = key, self._field_message(stamp)
+        except Exception as e:  # noqa: BLE001 - a bad field must not take the node down
+            self.get_logger().warning(f'metric_field not available: {e}'.replace('\n', ' '))
+            msg = MarkerArray(markers=[Marker(ns='metric_field', action=Marker.DELETEALL)])
+            msg.markers[0].header.frame_id = cfg['global_frame']
+            msg.markers[0].header.stamp = stamp
+            self._field_key, self._field_msg = None, msg
         self._field_pub.publish(self._field_msg)
+
+    def _field_message(self, stamp) -> MarkerArray:
+        if self._map is not None:
+            return self._map_field_message(stamp)
+        cfg = self._cfg
+        scene = self._base_scene(self._discs).with_(goal=self._goal)
+        xs, ys = conv.field_lattice(cfg['bounds'], cfg['grid_size'], cfg['field_stride'])
+        return conv.metric_field_to_marker_array(xs, ys, self._planner.metric_field(scene, xs, ys),
+                                                 cfg['global_frame'], stamp)
 
     def _replan_and_publish(self, source: str, stamp_ns=None, skipped: int = 0) -> None:
         """Plan the committed state and publish the answer."""
-        estimate = self._estimate(self._discs, self._cfg, goal=self._goal, field=True)
-        result = self._plan(self._discs, self._start, self._goal)
+        estimate = self._estimate(self._discs, self._cfg, goal=self._goal, field=True, occupancy=self._map)
+        result = self._plan(self._discs, self._start, self._goal, occupancy=self._map)
         self._answer(result, source, estimate, stamp_ns, skipped)
 
     def _reject(self, source: str, reason: str, message: str, start=None, goal=None, stamp_ns=None,

@@ -11,10 +11,14 @@ Rules (see README, "Interfaces"):
   types are ignored and reported as warnings (returned, never logged here).
 - Poses must be finite and in the global frame (an empty ``frame_id`` is taken to mean the
   global frame, for hand-written ``ros2 topic pub`` messages). There is no tf.
+- Maps arrive as ``nav_msgs/OccupancyGrid`` (-1 unknown, 0..100; ``data[row * width + col]``, row 0 at
+  the origin's y; the origin not rotated) and become the core's ``OccupancyMap``; every problem names
+  the message field.
 - Bad input raises :class:`InputError`; callers keep their previous state.
 """
 from __future__ import annotations
 
+import array
 import math
 from typing import Iterable, Mapping
 
@@ -22,9 +26,11 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion
-from nav_msgs.msg import Path
+from nav_msgs.msg import OccupancyGrid, Path
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
+
+from metric_planner_ros.core.world.occupancy import MapError, OccupancyMap
 
 DISC_TYPES = {Marker.CYLINDER: 'CYLINDER', Marker.SPHERE: 'SPHERE'}
 _TYPE_NAMES = {getattr(Marker, n): n for n in (
@@ -40,10 +46,13 @@ FIELD_MAX_FRACTION = 0.95   # largest ellipse axis, as a fraction of the sample 
 
 
 class InputError(ValueError):
-    """A message that cannot be used; ``problems`` lists one human-readable line per problem."""
+    """A message that cannot be used; ``problems`` lists one human-readable line per problem.
 
-    def __init__(self, problems: Iterable[str] | str):
+    ``reason`` is the failure reason the node answers with (``LIMIT_EXCEEDED`` for input over a limit)."""
+
+    def __init__(self, problems: Iterable[str] | str, reason: str = 'INVALID_INPUT'):
         self.problems = [problems] if isinstance(problems, str) else list(problems)
+        self.reason = reason
         super().__init__('; '.join(self.problems))
 
 
@@ -151,6 +160,61 @@ def discs_to_marker_array(discs: np.ndarray, frame_id: str, stamp: Time | None =
         m.color = ColorRGBA(r=0.35, g=0.35, b=0.4, a=0.9)
         arr.markers.append(m)
     return arr
+
+
+# ---------------------------------------------------------------------------------- maps
+_GRID_FIELDS = {'width': 'info.width', 'height': 'info.height', 'resolution': 'info.resolution',
+                'origin': 'info.origin', 'data': 'data'}
+
+
+def float32_value(value: float) -> float:
+    """The shortest decimal that reads back as float32 ``value`` (a float32 field's 0.05 is 0.05, not 0.0500000007)."""
+    v = float(value)
+    return float(str(np.float32(v))) if math.isfinite(v) else v
+
+
+def occupancy_grid_to_map(msg: OccupancyGrid, global_frame: str, max_cells: int) -> OccupancyMap:
+    """A nav_msgs/OccupancyGrid as the core's OccupancyMap (unknown cells blocked; the node applies allow_unknown).
+
+    Raises InputError naming the message field of every problem: a frame other than the global frame,
+    ``data`` length != width * height, values outside -1..100, a zero, negative or non-finite resolution,
+    a non-finite or rotated origin; over ``max_cells`` cells the reason is LIMIT_EXCEEDED."""
+    check_frame(msg.header.frame_id, global_frame, 'map')
+    info, problems = msg.info, []
+    p, q = info.origin.position, info.origin.orientation
+    if not _finite(p.x, p.y, q.x, q.y, q.z, q.w):
+        problems.append(f'info.origin: non-finite position ({p.x}, {p.y}) or orientation')
+    elif abs(quaternion_to_yaw(q)) > 1e-9:
+        problems.append(f'info.origin: rotated maps are not supported (yaw {quaternion_to_yaw(q):.6g} rad, must be 0)')
+    elif max(abs(p.x), abs(p.y)) > MAX_COORDINATE:
+        problems.append(f'info.origin: ({p.x:g}, {p.y:g}) beyond {MAX_COORDINATE:g} m')
+    if problems:
+        raise InputError(problems)
+    try:
+        data = np.frombuffer(msg.data, dtype=np.int8) if isinstance(msg.data, array.array) else msg.data
+        m = OccupancyMap.from_grid(data, int(info.width), int(info.height), float32_value(info.resolution),
+                                   (float(p.x), float(p.y), 0.0), frame_id=global_frame, max_cells=int(max_cells))
+    except MapError as e:
+        raise InputError([f'{_GRID_FIELDS.get(x.field, x.field)}: {x.message}' for x in e.problems],
+                         'LIMIT_EXCEEDED' if 'LIMIT_EXCEEDED' in e.codes else 'INVALID_INPUT') from None
+    xmin, xmax, ymin, ymax = m.bounds
+    if max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)) > MAX_COORDINATE:
+        raise InputError(f'info.resolution: the map {m.width} x {m.height} at {m.resolution:g} m reaches beyond '
+                         f'{MAX_COORDINATE:g} m')
+    return m
+
+
+def map_to_occupancy_grid(m: OccupancyMap, frame_id: str, stamp: Time | None = None) -> OccupancyGrid:
+    """An OccupancyMap as the nav_msgs/OccupancyGrid map_server publishes (resolution as float32)."""
+    msg = OccupancyGrid(header=_header(frame_id, stamp))
+    info = msg.info
+    info.map_load_time = msg.header.stamp
+    info.resolution = float(m.resolution)
+    info.width, info.height = m.width, m.height
+    info.origin.position.x, info.origin.position.y = float(m.origin[0]), float(m.origin[1])
+    info.origin.orientation.w = 1.0
+    msg.data = array.array('b', m.grid_data().tobytes())
+    return msg
 
 
 # ---------------------------------------------------------------------------------- poses

@@ -24,12 +24,21 @@ MARKERS_PER_OBSTACLE = 4
 # still refused by the count, after a deserialisation bounded by the size (1 MiB at max_obstacles 256).
 MARKER_BYTES = 1024
 MARKER_ARRAY_OVERHEAD = 8          # CDR encapsulation header + the sequence length
+# A map (nav_msgs/OccupancyGrid) is refused unread above MAP_MESSAGE_OVERHEAD + max_map_cells bytes
+# serialized: one byte per cell, and the header and MapMetaData serialize to 104 bytes with a frame
+# of up to 3 characters, so 1 KiB leaves room for frame ids of ~900 characters.
+MAP_MESSAGE_OVERHEAD = 1024
 
 
 def marker_array_limits(max_obstacles: int) -> tuple[int, int]:
     """(most markers, most serialized bytes) of an obstacles MarkerArray the node reads."""
     markers = MARKERS_PER_OBSTACLE * int(max_obstacles) + 1
     return markers, MARKER_ARRAY_OVERHEAD + MARKER_BYTES * markers
+
+
+def map_message_limit(max_map_cells: int) -> int:
+    """Most serialized bytes of a ``map`` OccupancyGrid the node reads."""
+    return MAP_MESSAGE_OVERHEAD + int(max_map_cells)
 
 
 class PlanTimeModel:
@@ -115,11 +124,15 @@ class PlanBudget:
         return self.model.estimate(cfg['grid_size'], graph_size, cfg['neighbourhood'], len(discs),
                                    refine=cfg['refine'], warm=warm, field_markers=field_markers)
 
-    def problem(self, discs: np.ndarray, cfg: dict, graph_size: int, goal=None, field_markers: int = 0) -> str | None:
-        """Why planning on ``discs`` with ``cfg`` would go over a limit, or None."""
+    def problem(self, discs: np.ndarray, cfg: dict, graph_size: int, goal=None, field_markers: int = 0,
+                timed: bool = True) -> str | None:
+        """Why planning on ``discs`` with ``cfg`` would go over a limit, or None (``timed``: the time estimate too;
+        on a map there is none: the map's size is bounded by max_map_cells instead)."""
         n = len(discs)
         if n > cfg['max_obstacles']:
             return f"{n} obstacles, over max_obstacles {cfg['max_obstacles']}"
+        if not timed:
+            return None
         est = self.estimate(discs, cfg, graph_size, goal, field_markers)
         if est > cfg['max_planning_time']:
             return (f"estimated planning time {est:.3g} s ({n} obstacles, grid {cfg['grid_size']}, "

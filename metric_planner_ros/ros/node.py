@@ -3,17 +3,19 @@
 It only wires topics, the ``~/make_plan`` service and parameters to the core
 (:class:`metric_planner_ros.core.MetricPlanner`); message handling lives in
 :mod:`metric_planner_ros.ros.conversions`, the lifecycle frame in :mod:`.lifecycle`, the input
-stream in :mod:`.stream`, planning and publishing an answer in :mod:`.answers`.
+stream in :mod:`.stream`, planning and publishing an answer in :mod:`.answers`, the map in :mod:`.map_planning`.
 
-State: the obstacle discs (keyed by marker (ns, id)), the start and the goal. Inputs are a stream,
+State: the obstacle discs (keyed by marker (ns, id)), the start, the goal and the map (a
+nav_msgs/OccupancyGrid from ``map``; without one the ``bounds`` parameter is the map). Inputs are a stream,
 latest wins: an input callback validates its message and stores the resulting state as the one
 pending state; the planning worker (a guard condition in its own callback group) commits the
 newest pending state as a scene revision, plans it and publishes ``plan``, ``metric_field`` (both
 latched) and ``diagnostics``. A message that cannot be used (wrong frame, non-finite numbers,
-radius <= 0, an empty MarkerArray, a start or goal outside the map, over a limit, a MarkerArray
-whose serialized size is over the limit: refused unread) is refused at once: a warning, a failed
-(empty) plan, and the state stays as it was. A start or goal inside an obstacle is a valid state
-of the world and is kept; its plan fails with START_OCCUPIED / GOAL_OCCUPIED until something changes.
+radius <= 0, an empty MarkerArray, a start or goal outside the map, over a limit, a MarkerArray or
+map whose serialized size is over the limit: refused unread, a map with bad cells, resolution or
+origin) is refused at once: a warning, a failed (empty) plan, and the state stays as it was. A start
+or goal inside an obstacle (or a blocked or unknown map cell) is a valid state of the world and is
+kept; its plan fails with START_OCCUPIED / GOAL_OCCUPIED (START_IN_UNKNOWN, ...) until something changes.
 
 Limits (docs/RELIABILITY.md): ``max_obstacles``, ``max_grid_cells``, ``max_field_markers`` and
 ``max_planning_time`` bound the work one input can cause (LIMIT_EXCEEDED). Every committed change
@@ -40,6 +42,7 @@ from visualization_msgs.msg import MarkerArray
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.answers import AnswersMixin
 from metric_planner_ros.ros.lifecycle import ManagedNode
+from metric_planner_ros.ros.map_planning import MapMixin
 from metric_planner_ros.ros.limits import (LIMIT_EXCEEDED, MARKER_ARRAY_OVERHEAD, MARKER_BYTES, MARKERS_PER_OBSTACLE,
                                            PlanBudget, marker_array_limits)
 from metric_planner_ros.ros.params import (PARAMETERS, PLANNER_OPTIONS, ConfigError, declare_all, field_marker_count,
@@ -48,7 +51,7 @@ from metric_planner_ros.ros.reconfigure import ReconfigureMixin
 from metric_planner_ros.ros.revisions import RevisionLog, SceneRecord
 from metric_planner_ros.ros.safety import Rejected, never_raises
 from metric_planner_ros.ros.shutdown import run_node
-from metric_planner_ros.ros.stream import Inbox, InputState, input_stamp_ns, inside_map
+from metric_planner_ros.ros.stream import Inbox, InputState, input_stamp_ns, inside_map, map_identity
 
 NODE_NAME = 'metric_planner'
 
@@ -66,7 +69,7 @@ def graph_size(planner, grid_size: int) -> int:
     return int(grid_size) if stride == 1 else (int(grid_size) + 2) // 2
 
 
-class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
+class MetricPlannerNode(MapMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
     """ROS 2 front end of the learned-metric planner (lifecycle: see metric_planner_ros.ros.lifecycle)."""
 
     NODE_NAME = NODE_NAME
@@ -79,6 +82,7 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
         self._budget = PlanBudget()                # limits, plan-time estimate, mirror of the planner's cache
         self._discs, self._start, self._goal = {}, np.zeros(0), np.zeros(0)
         self._field_key = self._field_msg = None
+        self._init_maps()
         self._revisions = RevisionLog()            # kept across cleanup: a revision number is never reused
         self._inbox = Inbox()                      # the newest accepted input state (latest wins)
         self._active = False
@@ -113,6 +117,8 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
             self._cfg, self._planner, self._budget = cfg, planner, budget
             self._discs, self._start, self._goal = state.discs, state.start, state.goal
             self._field_key = self._field_msg = None
+            self._release_maps()                   # a map arrives on the 'map' topic (latched: again after cleanup)
+            self._scene_discs = dict(state.discs)
             self._inbox.reset(state)
             self._commit_revision('start-up')
             self._fresh = True
@@ -122,7 +128,8 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
             f"grid {cfg['grid_size']}, scene '{scene.name}' with {len(state.discs)} obstacle(s); "
             f"planning from {state.start.tolist()} to {state.goal.tolist()}; limits: "
             f"{cfg['max_obstacles']} obstacles, {cfg['max_grid_cells']} grid cells, "
-            f"{cfg['max_field_markers']} field markers, {cfg['max_planning_time']:g} s per plan")
+            f"{cfg['max_field_markers']} field markers, {cfg['max_planning_time']:g} s per plan, "
+            f"{cfg['max_map_cells']} map cells")
 
     def _create_interfaces(self) -> None:
         add = self._interface
@@ -136,6 +143,7 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
                                      callback_group=self._input_group))
         add(self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose, INPUT_QOS,
                                      callback_group=self._input_group))
+        add(self._create_map_subscription())      # raw, like obstacles; transient local, as map_server publishes
         add(self.create_service(GetPlan, '~/make_plan', self._on_make_plan, callback_group=self._service_group))
         self._wake = add(self.create_guard_condition(self._on_wake, callback_group=self._worker_group))
 
@@ -143,6 +151,7 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
         with self._lock:
             self._active = True
             pending = self._inbox.take()               # inputs received while inactive: the newest state
+            self._replan_request = None                # activation replans anyway
             if pending is None or not self._plan_pending(pending):
                 self._replan_and_publish('start-up' if self._fresh else 'activate', stamp_ns=self._now_ns())
             self._fresh = False
@@ -160,21 +169,24 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
                 self._planner.clear_cache()
             self._planner = None
             self._field_key = self._field_msg = None
+            self._release_maps()
 
     # ------------------------------------------------------------------ limits and revisions
     def _graph_size(self, grid_size: int) -> int:
         return graph_size(self._planner, grid_size)
 
-    def _estimate(self, discs, cfg, goal=None, field=False) -> float:
-        """Estimated seconds to plan on ``discs`` (warm when the planner holds this scene and goal)."""
+    def _estimate(self, discs, cfg, goal=None, field=False, occupancy=None) -> float | None:
+        """Estimated seconds to plan on ``discs`` (warm when the planner holds this scene and goal); None on a map."""
+        if occupancy is not None:
+            return None
         return self._budget.estimate(conv.discs_array(discs), cfg, self._graph_size(cfg['grid_size']), goal,
                                      field_marker_count(cfg) if field else 0)
 
-    def _limit_problem(self, discs, cfg=None, goal=None, field=False) -> str | None:
-        """Why planning on ``discs`` with ``cfg`` would go over a limit, or None."""
+    def _limit_problem(self, discs, cfg=None, goal=None, field=False, occupancy=None) -> str | None:
+        """Why planning on ``discs`` with ``cfg`` (on the map ``occupancy``) would go over a limit, or None."""
         cfg = self._cfg if cfg is None else cfg
         return self._budget.problem(conv.discs_array(discs), cfg, self._graph_size(cfg['grid_size']), goal,
-                                    field_marker_count(cfg) if field else 0)
+                                    field_marker_count(cfg) if field else 0, timed=occupancy is None)
 
     @property
     def _revision(self) -> int:
@@ -186,14 +198,23 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
 
     def _commit_revision(self, source: str) -> None:
         """The state changed: a new scene revision (kept in a bounded history)."""
-        self._revisions.commit(source, conv.discs_array(self._discs), self._start, self._goal, self._cfg)
+        self._revisions.commit(source, conv.discs_array(self._discs), self._start, self._goal, self._cfg, self._map)
+
+    def _commit_state(self, state: InputState, source: str) -> None:
+        """Make ``state`` the committed one, as the next scene revision."""
+        new_map = state.map is not self._map
+        self._discs, self._start, self._goal, self._map = state.discs, state.start, state.goal, state.map
+        self._commit_revision(source)
+        if new_map:
+            self._map_revision = self._revision
 
     # ------------------------------------------------------------------ the input stream
     def _offer(self, source: str, state: InputState, changes: set, stamp_ns: int):
         """Store an input's state as the newest pending one, or return why it is refused (over a limit).
 
         Called with the inbox lock held."""
-        problem = self._limit_problem(state.discs, goal=state.goal, field=bool(changes & {'discs', 'goal'}))
+        problem = self._limit_problem(state.discs, goal=state.goal, field=bool(changes & {'discs', 'goal', 'map'}),
+                                      occupancy=state.map)
         if problem:
             return LIMIT_EXCEEDED, f'{source} refused: {problem}', state.start, state.goal
         self._inbox.put(state, source, changes, stamp_ns)
@@ -226,6 +247,10 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
             with self._lock:
                 if not self._active:
                     return                           # kept pending: activation plans it
+                request, self._replan_request = self._replan_request, None
+                if request is not None:              # a parameter change on a map (see _request_replan)
+                    self._replan_and_publish(*request)
+                    continue
                 pending = self._inbox.take()
                 if pending is None:
                     return
@@ -234,76 +259,94 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
     def _plan_pending(self, pending) -> bool:
         """Plan a taken state; commit and publish it, or refuse it (state unchanged). True if committed."""
         state, changes = pending.state, pending.changes
-        field = bool(changes & {'discs', 'goal'})
-        problem = self._limit_problem(state.discs, goal=state.goal, field=field)   # a parameter may have changed
-        if problem:
+        field = bool(changes & {'discs', 'goal', 'map'})
+        problem = self._limit_problem(state.discs, goal=state.goal, field=field, occupancy=state.map)
+        if problem:                                  # a parameter may have changed
             return self._refuse_pending(pending, LIMIT_EXCEEDED, f'{pending.source} refused: {problem}')
-        estimate = self._estimate(state.discs, self._cfg, goal=state.goal, field=field)
-        result = self._plan(state.discs, state.start, state.goal)
-        off_map = (('start' in changes and result.reason == 'START_OUTSIDE_MAP')
-                   or ('goal' in changes and result.reason == 'GOAL_OUTSIDE_MAP'))
-        if off_map or result.reason == 'INVALID_INPUT':
+        bounds = state.bounds(self._cfg)             # a start or goal the bounds moved away from (a parameter)
+        for which in ('start', 'goal'):
+            xy = getattr(state, which)
+            if which in changes and not inside_map(xy, bounds):
+                return self._refuse_pending(pending, f'{which.upper()}_OUTSIDE_MAP',
+                                            f'{which} {xy.tolist()} outside bounds {list(bounds)}')
+        estimate = self._estimate(state.discs, self._cfg, goal=state.goal, field=field, occupancy=state.map)
+        result = self._plan(state.discs, state.start, state.goal, occupancy=state.map)
+        if result.reason in ('INVALID_INPUT', LIMIT_EXCEEDED) and not result.success:
             return self._refuse_pending(pending, result.reason, result.message)
-        self._discs, self._start, self._goal = state.discs, state.start, state.goal
-        self._commit_revision(pending.source)
+        self._commit_state(state, pending.source)
         self._answer(result, pending.source, estimate, pending.stamp_ns, pending.skipped)
         return True
 
     def _refuse_pending(self, pending, reason: str, message: str) -> bool:
-        self._inbox.revert(InputState(self._discs, self._start, self._goal))
+        self._inbox.revert(InputState(self._discs, self._start, self._goal, self._map))
         self._reject(pending.source, reason, message, pending.state.start, pending.state.goal,
                      pending.stamp_ns, pending.skipped)
         return False
 
     # ------------------------------------------------------------------ callbacks
-    @never_raises
-    def _on_obstacles_raw(self, data: bytes) -> None:
-        """The obstacles subscription (raw): refuse an oversized message unread, else deserialise it."""
+    def _take(self, source: str, received: int, update) -> None:
+        """Apply an input to the newest accepted state and store the result, or refuse it (then nothing changes).
+
+        ``update(head, cfg)`` returns (new state, changes, stamp ns), or a refusal (reason, message[, start, goal]);
+        it runs under the inbox lock, so a concurrent reset (a new default_scene) cannot slip in between."""
+        with self._inbox.lock:
+            head = self._inbox.head
+            if head is None:                         # unconfigured (or being cleaned up)
+                return
+            out = update(head, self._cfg)
+            refusal = self._offer(source, *out) if isinstance(out[0], InputState) else out
+        self._settle(source, refusal, received)
+
+    def _on_raw(self, data: bytes, source: str, msg_type, limits, deserialize, take) -> None:
+        """A raw subscription: refuse a message over ``limits(cfg)`` = (bytes, why) unread, or bytes rclpy cannot
+        read as a ``msg_type``; else ``take(msg, received)``."""
         received = self._now_ns()
         cfg = self._cfg
         if cfg is None or self._inbox.head is None:
             return
-        markers, limit = marker_array_limits(cfg['max_obstacles'])
+        limit, over = limits(cfg)
+        name = msg_type.__name__
         if len(data) > limit:
-            self._reject('obstacles', LIMIT_EXCEEDED,
-                         f'MarkerArray refused unread: {len(data)} bytes serialized, over {limit} '
-                         f'({MARKER_ARRAY_OVERHEAD} + {MARKER_BYTES} bytes x {markers} markers, '
-                         f'{MARKERS_PER_OBSTACLE} x max_obstacles {cfg["max_obstacles"]} + 1)', stamp_ns=received)
+            self._reject(source, LIMIT_EXCEEDED, f'{name} refused unread: {len(data)} bytes serialized, over {limit} '
+                         f'({over})', stamp_ns=received)
             return
         try:
-            msg = deserialize_message(data, MarkerArray)
-        except Exception as e:  # noqa: BLE001 - bytes rclpy cannot read as a MarkerArray
-            self._reject('obstacles', 'INVALID_INPUT', f'MarkerArray not readable: {type(e).__name__}: {e}',
-                         stamp_ns=received)
+            msg = deserialize(data, msg_type)
+        except Exception as e:  # noqa: BLE001 - bytes rclpy cannot read as that type
+            self._reject(source, 'INVALID_INPUT', f'{name} not readable: {type(e).__name__}: {e}', stamp_ns=received)
             return
-        self._take_obstacles(msg, received)
+        take(msg, received)
+
+    @staticmethod
+    def _marker_bytes(cfg) -> tuple[int, str]:
+        markers, limit = marker_array_limits(cfg['max_obstacles'])
+        return limit, (f'{MARKER_ARRAY_OVERHEAD} + {MARKER_BYTES} bytes x {markers} markers, '
+                       f'{MARKERS_PER_OBSTACLE} x max_obstacles {cfg["max_obstacles"]} + 1')
+
+    @never_raises
+    def _on_obstacles_raw(self, data: bytes) -> None:
+        """The obstacles subscription (raw): an oversized message is refused unread."""
+        self._on_raw(data, 'obstacles', MarkerArray, self._marker_bytes, deserialize_message, self._take_obstacles)
 
     @never_raises
     def _on_obstacles(self, msg: MarkerArray) -> None:
         self._take_obstacles(msg, self._now_ns())
 
     def _take_obstacles(self, msg: MarkerArray, received: int) -> None:
-        with self._inbox.lock:
-            head = self._inbox.head
-            if head is None:
-                return
-            cfg = self._cfg
+        def update(head, cfg):
             limit, _ = marker_array_limits(cfg['max_obstacles'])
             if len(msg.markers) > limit:
-                refusal = (LIMIT_EXCEEDED, f'MarkerArray refused: {len(msg.markers)} markers, over {limit} '
-                                           f'({MARKERS_PER_OBSTACLE} x max_obstacles {cfg["max_obstacles"]} + 1)')
-            else:
-                try:
-                    discs, warnings = conv.apply_marker_array(head.discs, msg, cfg['global_frame'])
-                except conv.InputError as e:
-                    refusal = ('INVALID_INPUT', f'MarkerArray rejected: {e}')
-                else:
-                    for w in warnings:
-                        self.get_logger().warning(f'obstacles: {w}')
-                    self.get_logger().info(f'obstacles: {len(discs)} disc(s) after {len(msg.markers)} marker(s)')
-                    refusal = self._offer('obstacles', head.with_(discs=discs), {'discs'},
-                                          input_stamp_ns((m.header.stamp for m in msg.markers), received))
-        self._settle('obstacles', refusal, received)
+                return (LIMIT_EXCEEDED, f'MarkerArray refused: {len(msg.markers)} markers, over {limit} '
+                                        f'({MARKERS_PER_OBSTACLE} x max_obstacles {cfg["max_obstacles"]} + 1)')
+            try:
+                discs, warnings = conv.apply_marker_array(head.discs, msg, cfg['global_frame'])
+            except conv.InputError as e:
+                return 'INVALID_INPUT', f'MarkerArray rejected: {e}'
+            for w in warnings:
+                self.get_logger().warning(f'obstacles: {w}')
+            self.get_logger().info(f'obstacles: {len(discs)} disc(s) after {len(msg.markers)} marker(s)')
+            return head.with_(discs=discs), {'discs'}, input_stamp_ns((m.header.stamp for m in msg.markers), received)
+        self._take('obstacles', received, update)
 
     @never_raises
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -316,23 +359,18 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
     def _on_pose(self, msg, source: str, which: str) -> None:
         """A new goal (``which='goal'``) or start from RViz's tools: store it, or refuse it with a reason."""
         received = self._now_ns()
-        with self._inbox.lock:
-            head = self._inbox.head
-            if head is None:
-                return
-            cfg = self._cfg
+
+        def update(head, cfg):
             try:
                 xy = conv.pose_to_xy(msg, cfg['global_frame'], source)
             except conv.InputError as e:
-                refusal = ('INVALID_INPUT', str(e))
-            else:
-                state = head.with_(**{which: xy})
-                if not inside_map(xy, cfg['bounds']):
-                    refusal = (f'{which.upper()}_OUTSIDE_MAP', f'{which} {xy.tolist()} outside bounds '
-                               f'{list(cfg["bounds"])}', state.start, state.goal)
-                else:
-                    refusal = self._offer(source, state, {which}, input_stamp_ns([msg.header.stamp], received))
-        self._settle(source, refusal, received)
+                return 'INVALID_INPUT', str(e)
+            state, bounds = head.with_(**{which: xy}), head.bounds(cfg)
+            if not inside_map(xy, bounds):
+                return (f'{which.upper()}_OUTSIDE_MAP', f'{which} {xy.tolist()} outside bounds {list(bounds)}',
+                        state.start, state.goal)
+            return state, {which}, input_stamp_ns([msg.header.stamp], received)
+        self._take(source, received, update)
 
     @never_raises
     def _on_make_plan(self, request: GetPlan.Request, response: GetPlan.Response) -> GetPlan.Response:
@@ -364,14 +402,14 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
             self._report(Rejected('INVALID_INPUT', str(e), start=np.array([raw.x, raw.y])), 'make_plan',
                          stamp_ns=received)
             return np.zeros((0, 2))
-        problem = self._limit_problem(self._discs, goal=goal)
+        problem = self._limit_problem(self._discs, goal=goal, occupancy=self._map)
         if problem:
             self.get_logger().warning(f'make_plan refused: {problem}')
             self._report(Rejected(LIMIT_EXCEEDED, f'make_plan refused: {problem}', start=start, goal=goal),
                          'make_plan', stamp_ns=received)
             return np.zeros((0, 2))
-        estimate = self._estimate(self._discs, self._cfg, goal=goal)
-        result = self._plan(self._discs, start, goal, tolerance)
+        estimate = self._estimate(self._discs, self._cfg, goal=goal, occupancy=self._map)
+        result = self._plan(self._discs, start, goal, tolerance, occupancy=self._map)
         self._report(result, 'make_plan', estimate, stamp_ns=received)
         return result.path if result.success else np.zeros((0, 2))
 
@@ -396,6 +434,18 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
         with self._lock:
             return conv.discs_array(self._discs), self._start.copy(), self._goal.copy()
 
+    @property
+    def occupancy_map(self):
+        """The committed map (an OccupancyMap, read-only), or None."""
+        with self._lock:
+            return self._map
+
+    @property
+    def map_preparations(self) -> int:
+        """How many times a map was prepared so far (a new start or goal reuses the preparation)."""
+        with self._lock:
+            return self._preparations
+
     def stream_counts(self) -> dict:
         """Inputs accepted and superseded so far, and whether a state is pending (not yet planned)."""
         accepted, superseded, pending = self._inbox.snapshot()
@@ -413,6 +463,7 @@ class MetricPlannerNode(AnswersMixin, ReconfigureMixin, ManagedNode):
                 'planner': (id(self._planner), self._planner_gen,
                             tuple(getattr(self._planner, k, None) for k in PLANNER_OPTIONS)),
                 'field_key': self._field_key,
+                'map': map_identity(self._map), 'map_revision': self._map_revision,
                 'pending': self._inbox.snapshot()[2],
             }
 

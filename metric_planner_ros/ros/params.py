@@ -13,12 +13,13 @@ from pathlib import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
+from metric_planner_ros.core.world.occupancy import DEFAULT_MAX_CELLS
 from metric_planner_ros.ros.conversions import MAX_COORDINATE
 
 PACKAGE = 'metric_planner_ros'
 PLANNER_OPTIONS = ('grid_size', 'neighbourhood', 'guard', 'robot_radius', 'refine')
 # Limits: changing one of these neither replans nor changes the scene revision.
-LIMIT_PARAMS = ('max_obstacles', 'max_grid_cells', 'max_field_markers', 'max_planning_time')
+LIMIT_PARAMS = ('max_obstacles', 'max_grid_cells', 'max_field_markers', 'max_planning_time', 'max_map_cells')
 MAX_SCENE_FILE_BYTES = 1 << 20     # default_scene files larger than 1 MiB are refused
 MIN_MAP_SPAN = 1e-3                # a map narrower than 1 mm is refused
 
@@ -74,6 +75,13 @@ PARAMETERS = {
     'max_field_markers': (101 * 101, _descriptor(
         'Most metric_field ellipses ceil(grid_size / field_stride)^2 per published field.',
         ParameterType.PARAMETER_INTEGER, int_range=(1, 1000000, 1))),
+    'allow_unknown': (False, _descriptor(
+        "On a map: unknown cells (-1) are free for planning (Nav2's allow_unknown); false: they are blocked.",
+        ParameterType.PARAMETER_BOOL)),
+    'max_map_cells': (2000 * 2000, _descriptor(
+        'Most cells width * height of a map; a larger map is refused (over 1024 + max_map_cells bytes '
+        'serialized: before it is deserialised).', ParameterType.PARAMETER_INTEGER,
+        int_range=(1, DEFAULT_MAX_CELLS, 1))),
     'max_planning_time': (2.0, _descriptor(
         'Seconds: an input or request whose estimated planning time exceeds this is refused '
         '(LIMIT_EXCEEDED); the measured time of every plan is in diagnostics.',

@@ -3,8 +3,9 @@
 A mixin of :class:`metric_planner_ros.ros.node.MetricPlannerNode`. Every change is checked before
 anything is touched (``validate_config``, the files, the limits on the state the node would be
 in) and refused with a reason otherwise; an accepted change that is not only a limit commits a
-scene revision and, while the node is active, replans and republishes. While the node is
-unconfigured only the cheap checks run (the files are read by the ``configure`` transition).
+scene revision and, while the node is active, replans and republishes (on a map, in the planning
+worker: the change may need a new preparation of the map). While the node is unconfigured only the
+cheap checks run (the files are read by the ``configure`` transition).
 """
 from __future__ import annotations
 
@@ -93,11 +94,12 @@ class ReconfigureMixin:
             if state is not None:
                 self._discs, self._start, self._goal = state.discs, state.start, state.goal
                 dropped = self._inbox.reset(state)     # pending inputs were for the replaced scene
+                self._scene_discs = dict(state.discs)
             self.get_logger().info('parameters changed: ' + ', '.join(f'{k}={new[k]!r}' for k in sorted(changed)))
             if changed - set(LIMIT_PARAMS):
                 self._commit_revision('parameters')
                 if self._active:
-                    self._replan_and_publish('parameters', stamp_ns=received, skipped=dropped)
+                    self._request_replan('parameters', received, dropped)
             return SetParametersResult(successful=True)
 
     def _refuse_parameters(self, reason: str) -> SetParametersResult:
@@ -110,15 +112,18 @@ class ReconfigureMixin:
 
         Raises with the reason when the change cannot be taken; then nothing has changed."""
         validate_config(new)
-        state = self._state_from_scene(self._load_scene(new['default_scene'], new)) \
+        state = self._state_from_scene(self._load_scene(new['default_scene'], new)).with_(map=self._map) \
             if 'default_scene' in changed else None
         planner = self._load_planner(new) if 'checkpoint' in changed else self._planner
         # the limits hold for the state the node would be in (cold: the planner cache is dropped)
         discs = self._discs if state is None else state.discs
         if len(discs) > new['max_obstacles']:
             raise ConfigError(f"the scene has {len(discs)} obstacles, over max_obstacles {new['max_obstacles']}")
-        estimate = self._estimate(discs, new, field=True)
-        if estimate > new['max_planning_time']:
+        if self._map is not None and self._map.width * self._map.height > new['max_map_cells']:
+            raise ConfigError(f"the map has {self._map.width * self._map.height} cells, over max_map_cells "
+                              f"{new['max_map_cells']}")
+        estimate = self._estimate(discs, new, field=True, occupancy=self._map)
+        if estimate is not None and estimate > new['max_planning_time']:
             raise ConfigError(f"estimated planning time {estimate:.3g} s on the scene ({len(discs)} obstacles, "
                               f"grid {new['grid_size']}) is over max_planning_time {new['max_planning_time']:g} s")
         reconfigure = planner is self._planner and bool(changed & set(PLANNER_OPTIONS))

@@ -1,4 +1,4 @@
-"""``metric_planner_scene SCENE.yaml``: send a scene to a running metric_planner node.
+"""``metric_planner_scene SCENE.yaml`` / ``--map MAP.yaml``: send a scene or a map to a running metric_planner node.
 
 Publishes the scene's obstacles (``obstacles``: a DELETEALL marker, then one CYLINDER per disc),
 its start (``initialpose``) and its goal (``goal_pose``), after waiting until the planner's
@@ -7,6 +7,13 @@ with a message on a bad file or a timeout. ``--wait-plan`` also waits for the pl
 publishes in response and exits 1 if it is a failed (empty) plan. The node's inputs are a stream
 (latest wins), so the three messages may be answered by fewer plans: the scene's plan is the one
 whose diagnostics complete the count of answered inputs (1 + ``skipped_revisions`` each).
+
+``--map MAP.yaml`` publishes a map_server map (YAML + PGM/PNG, read as nav2_map_server reads it) the
+way map_server does: one nav_msgs/OccupancyGrid on ``map``, reliable and transient local (late joiners
+get it), in frame ``--frame``; it is sent before the scene when both are given. ``--stay`` keeps serving
+it (as map_server does) until Ctrl-C, which then exits 0; with ``--stay`` and no scene or ``--wait-plan`` it
+publishes at once, without waiting for the node. A bad map file exits 2 with the problems,
+each naming its field (``resolution``, ``origin``, ``image``, ...).
 """
 from __future__ import annotations
 
@@ -20,13 +27,16 @@ import rclpy.time
 import rclpy.utilities
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from nav_msgs.msg import Path
+from nav_msgs.msg import OccupancyGrid, Path
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
 from metric_planner_ros.core import load_scene
+from metric_planner_ros.core.world.occupancy import load_map
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.executable import run_with_node
+from metric_planner_ros.ros.map_planning import MAP_QOS, describe_map
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -36,8 +46,10 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='metric_planner_scene', description=__doc__.splitlines()[0])
-    p.add_argument('scene', help='scene YAML file (name, bounds, start, goal, obstacles)')
-    p.add_argument('--frame', default='map', help="frame_id of the messages (default 'map')")
+    p.add_argument('scene', nargs='?', help='scene YAML file (name, bounds, start, goal, obstacles)')
+    p.add_argument('--map', default=None, help='map_server YAML (+ its PGM/PNG image): publish it on map (latched)')
+    p.add_argument('--stay', action='store_true', help='with --map: keep serving the map until Ctrl-C (exit 0)')
+    p.add_argument('--frame', default='map', help="frame_id of the messages and of the map (default 'map')")
     p.add_argument('--node', default='metric_planner',
                    help="wait for subscriptions of this node name ('' = any subscriber)")
     p.add_argument('--ns', default='scene', help="marker namespace of the discs (default 'scene')")
@@ -54,59 +66,64 @@ def _matched(node, topic: str, want: str) -> bool:
 
 def main(args=None) -> int:
     argv = rclpy.utilities.remove_ros_args(args=sys.argv if args is None else ['metric_planner_scene'] + list(args))
-    opts = _parser().parse_args(argv[1:])
+    parser = _parser()
+    opts = parser.parse_args(argv[1:])
+    if opts.scene is None and opts.map is None:
+        parser.print_usage(sys.stderr)
+        print('metric_planner_scene: give a scene file, --map MAP.yaml, or both', file=sys.stderr)
+        return EXIT_USAGE
     try:
-        scene = load_scene(opts.scene)
-    except (ValueError, OSError) as e:
+        scene = load_scene(opts.scene) if opts.scene is not None else None
+        occupancy = load_map(opts.map, frame_id=opts.frame) if opts.map is not None else None
+    except (ValueError, OSError) as e:       # SceneError / MapError: every problem, each naming its field
         print(f'metric_planner_scene: {e}', file=sys.stderr)
         return EXIT_USAGE
 
-    return run_with_node('metric_planner_scene', lambda node: _job(node, opts, scene), args, interrupted=EXIT_FAILED)
+    return run_with_node('metric_planner_scene', lambda node: _job(node, opts, scene, occupancy), args,
+                         interrupted=EXIT_FAILED)
 
 
-def _job(node, opts, scene) -> int:
-    pubs = {
-        'obstacles': node.create_publisher(MarkerArray, 'obstacles', INPUT_QOS),
-        'initialpose': node.create_publisher(PoseWithCovarianceStamped, 'initialpose', INPUT_QOS),
-        'goal_pose': node.create_publisher(PoseStamped, 'goal_pose', INPUT_QOS),
-    }
+def _job(node, opts, scene, occupancy) -> int:
+    pubs = {}
+    if occupancy is not None:
+        pubs['map'] = node.create_publisher(OccupancyGrid, 'map', MAP_QOS)
+    if scene is not None:
+        pubs.update(obstacles=node.create_publisher(MarkerArray, 'obstacles', INPUT_QOS),
+                    initialpose=node.create_publisher(PoseWithCovarianceStamped, 'initialpose', INPUT_QOS),
+                    goal_pose=node.create_publisher(PoseStamped, 'goal_pose', INPUT_QOS))
     plans, diags = [], []
+    answers = opts.wait_plan or (occupancy is not None and scene is not None)   # the map's answer precedes the scene
     if opts.wait_plan:
         node.create_subscription(Path, 'plan', plans.append,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    if answers:
         node.create_subscription(DiagnosticArray, 'diagnostics', diags.append, 10)
     deadline = time.monotonic() + opts.timeout
-    while not all(_matched(node, t, opts.node) for t in pubs):
-        if time.monotonic() > deadline:
-            missing = [t for t in pubs if not _matched(node, t, opts.node)]
-            who = f"node '{opts.node}'" if opts.node else 'any node'
-            print(f'metric_planner_scene: timed out after {opts.timeout:g} s waiting for {who} '
-                  f'to subscribe to {", ".join(missing)}', file=sys.stderr)
-            return EXIT_FAILED
-        rclpy.spin_once(node, timeout_sec=0.05)
-    # A matched subscription seen in the graph can still be a moment away from matching
-    # our writer; wait for the publisher side too.
-    while not all(p.get_subscription_count() > 0 for p in pubs.values()) or \
-            (opts.wait_plan and not node.count_publishers(node.resolve_topic_name('diagnostics'))):
-        if time.monotonic() > deadline:
-            print('metric_planner_scene: timed out waiting for publishers to match', file=sys.stderr)
-            return EXIT_FAILED
-        rclpy.spin_once(node, timeout_sec=0.05)
+    serve_only = opts.stay and scene is None and not opts.wait_plan     # as map_server: latched, for whoever joins
+    if not serve_only and not _wait_for_peers(node, pubs, opts, answers, deadline):
+        return EXIT_FAILED
 
     stamp = node.get_clock().now().to_msg()
     sent_at = node.get_clock().now().nanoseconds
-    pubs['obstacles'].publish(conv.discs_to_marker_array(scene.obstacles, opts.frame, stamp, ns=opts.ns))
-    pubs['initialpose'].publish(conv.xy_to_pose_with_covariance(*scene.start, opts.frame, stamp))
-    pubs['goal_pose'].publish(conv.xy_to_pose_stamped(*scene.goal, opts.frame, stamp))
-    for topic, pub in pubs.items():
-        remaining = max(0.1, deadline - time.monotonic())
-        if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=remaining)):
-            print(f'metric_planner_scene: {topic} was not acknowledged within {opts.timeout:g} s',
-                  file=sys.stderr)
+    if occupancy is not None:            # first: the scene's start and goal are checked against its bounds
+        pubs['map'].publish(conv.map_to_occupancy_grid(occupancy, opts.frame, stamp))
+        if not serve_only and not _acknowledged(pubs['map'], 'map', deadline, opts):
             return EXIT_FAILED
-    print(f"metric_planner_scene: sent scene '{scene.name}' ({len(scene.obstacles)} obstacle(s), "
-          f'start {scene.start.tolist()}, goal {scene.goal.tolist()}) in frame {opts.frame!r}')
+        print(f'metric_planner_scene: sent map {opts.map} ({describe_map(occupancy)}) in frame {opts.frame!r}')
+        while scene is not None and not _answered(diags, sent_at, 'map'):   # the scene is checked against the map
+            if time.monotonic() > deadline:
+                print('metric_planner_scene: the node did not answer the map in time', file=sys.stderr)
+                return EXIT_FAILED
+            rclpy.spin_once(node, timeout_sec=0.05)
+    if scene is not None:
+        pubs['obstacles'].publish(conv.discs_to_marker_array(scene.obstacles, opts.frame, stamp, ns=opts.ns))
+        pubs['initialpose'].publish(conv.xy_to_pose_with_covariance(*scene.start, opts.frame, stamp))
+        pubs['goal_pose'].publish(conv.xy_to_pose_stamped(*scene.goal, opts.frame, stamp))
+        if not all(_acknowledged(pubs[t], t, deadline, opts) for t in ('obstacles', 'initialpose', 'goal_pose')):
+            return EXIT_FAILED
+        print(f"metric_planner_scene: sent scene '{scene.name}' ({len(scene.obstacles)} obstacle(s), "
+              f'start {scene.start.tolist()}, goal {scene.goal.tolist()}) in frame {opts.frame!r}')
 
     if opts.wait_plan:
         while (plan := _scene_plan(plans, diags, sent_at, set(pubs))) is None:
@@ -120,7 +137,49 @@ def _job(node, opts, scene) -> int:
                   file=sys.stderr)
             return EXIT_FAILED
         print(f'metric_planner_scene: plan with {len(pts)} waypoints received')
+    if occupancy is not None and opts.stay:
+        print('metric_planner_scene: serving the map (latched) until Ctrl-C', flush=True)
+        try:
+            while rclpy.ok(context=node.context):
+                rclpy.spin_once(node, timeout_sec=0.2)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
     return EXIT_OK
+
+
+def _wait_for_peers(node, pubs: dict, opts, answers: bool, deadline: float) -> bool:
+    """Wait until the node subscribes to every topic of ``pubs`` (and publishes diagnostics if ``answers``)."""
+    while not all(_matched(node, t, opts.node) for t in pubs):
+        if time.monotonic() > deadline:
+            missing = [t for t in pubs if not _matched(node, t, opts.node)]
+            who = f"node '{opts.node}'" if opts.node else 'any node'
+            print(f'metric_planner_scene: timed out after {opts.timeout:g} s waiting for {who} '
+                  f'to subscribe to {", ".join(missing)}', file=sys.stderr)
+            return False
+        rclpy.spin_once(node, timeout_sec=0.05)
+    # A matched subscription seen in the graph can still be a moment away from matching
+    # our writer; wait for the publisher side too.
+    while not all(p.get_subscription_count() > 0 for p in pubs.values()) or \
+            (answers and not node.count_publishers(node.resolve_topic_name('diagnostics'))):
+        if time.monotonic() > deadline:
+            print('metric_planner_scene: timed out waiting for publishers to match', file=sys.stderr)
+            return False
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return True
+
+
+def _acknowledged(pub, topic: str, deadline: float, opts) -> bool:
+    """Wait until every matched subscription acknowledged what ``pub`` sent (reliable QoS); say so if not."""
+    if pub.wait_for_all_acked(rclpy.duration.Duration(seconds=max(0.1, deadline - time.monotonic()))):
+        return True
+    print(f'metric_planner_scene: {topic} was not acknowledged within {opts.timeout:g} s', file=sys.stderr)
+    return False
+
+
+def _answered(diags: list, sent_at: int, source: str) -> bool:
+    """The node published diagnostics for an input of ``source`` since ``sent_at``."""
+    return any(rclpy.time.Time.from_msg(a.header.stamp).nanoseconds >= sent_at and a.status
+               and any(kv.key == 'source' and kv.value == source for kv in a.status[0].values) for a in diags)
 
 
 def _scene_plan(plans: list, diags: list, sent_at: int, sources: set):

@@ -19,19 +19,25 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-CHANGES = ('discs', 'start', 'goal')
+CHANGES = ('discs', 'start', 'goal', 'map')
 
 
 @dataclass(frozen=True)
 class InputState:
-    """The world the node plans on: obstacle discs keyed by marker (ns, id), start and goal."""
+    """The world the node plans on: obstacle discs keyed by marker (ns, id), start, goal, and the map
+    (an OccupancyMap from the ``map`` topic, or None: then the ``bounds`` parameter is the map)."""
 
     discs: dict
     start: np.ndarray
     goal: np.ndarray
+    map: object = None
 
     def with_(self, **changes) -> 'InputState':
         return replace(self, **changes)
+
+    def bounds(self, cfg: dict) -> tuple:
+        """[xmin, xmax, ymin, ymax] of this state's map: the OccupancyMap's, else the ``bounds`` parameter."""
+        return tuple(self.map.bounds) if self.map is not None else tuple(cfg['bounds'])
 
 
 @dataclass(frozen=True)
@@ -39,7 +45,7 @@ class Pending:
     """The newest accepted state not yet planned, and what led to it since the worker's last take."""
 
     state: InputState
-    source: str            # the newest input's source ('obstacles', 'goal_pose', 'initialpose')
+    source: str            # the newest input's source ('obstacles', 'goal_pose', 'initialpose', 'map')
     changes: frozenset     # which of CHANGES differ from the state the worker took last
     inputs: int            # accepted inputs merged into this state (>= 1)
     stamp_ns: int          # the newest input's stamp (ROS time, ns)
@@ -109,8 +115,14 @@ class Inbox:
         with self.lock:
             p = self._pending
             pending = None if p is None else (p.inputs, p.source, tuple(sorted(p.changes)), dict(p.state.discs),
-                                              tuple(p.state.start.tolist()), tuple(p.state.goal.tolist()))
+                                              tuple(p.state.start.tolist()), tuple(p.state.goal.tolist()),
+                                              map_identity(p.state.map))
             return self.accepted, self.superseded, pending
+
+
+def map_identity(m) -> tuple | None:
+    """A comparable summary of a map object (its identity, size, resolution and origin), None without a map."""
+    return None if m is None else (id(m), m.width, m.height, m.resolution, tuple(m.origin))
 
 
 def stamp_to_ns(stamp) -> int:

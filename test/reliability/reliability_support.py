@@ -23,7 +23,7 @@ from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.node import MetricPlannerNode
 
 REASONS = {'START_OUTSIDE_MAP', 'GOAL_OUTSIDE_MAP', 'START_OCCUPIED', 'GOAL_OCCUPIED', 'NO_VALID_PATH',
-           'PATH_IN_COLLISION', 'INVALID_INPUT', 'LIMIT_EXCEEDED'}
+           'PATH_IN_COLLISION', 'INVALID_INPUT', 'LIMIT_EXCEEDED', 'START_IN_UNKNOWN', 'GOAL_IN_UNKNOWN'}
 # A refusal: the input was not used and the node's state must be exactly as before.
 REFUSALS = {'INVALID_INPUT', 'LIMIT_EXCEEDED'}
 FUZZ_PARAMS = {'grid_size': 41, 'field_stride': 4}
@@ -89,6 +89,60 @@ def pose_stamped(draw, cls=PoseStamped):
     msg.header.frame_id = v['frame']
     pose.position.x, pose.position.y, pose.position.z = v['x'], v['y'], v['z']
     pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = v['q']
+    return msg
+
+
+@st.composite
+def occupancy_grids(draw):
+    """An OccupancyGrid's fields (a dict: the message is built by the test, rclpy may refuse a value) around the
+    default start and goal, mostly free cells, with 0-3 fields made hostile: frame, width, height (data no
+    longer fits), resolution, origin, yaw, cell values outside -1..100."""
+    w, h, res = draw(st.integers(1, 30)), draw(st.integers(1, 30)), draw(st.sampled_from([0.05, 0.1, 0.2, 0.2]))
+
+    def at(n):                         # an origin that puts +-1.2 (the default start and goal) inside, mostly
+        return -1.2 - draw(st.floats(0.0, 1.0)) * max(0.0, n * res - 2.4)
+    v = {'frame': draw(st.sampled_from(['map', ''])), 'width': w, 'height': h, 'res': res, 'ox': at(w), 'oy': at(h),
+         'yaw': 0.0, 'data': draw(st.lists(st.sampled_from([0] * 30 + [30, 64, 65, 100, -1]), min_size=w * h,
+                                           max_size=w * h))}
+    bad_data = st.one_of(st.lists(st.integers(-128, 127), max_size=40),
+                         st.just(v['data'] + [0]), st.just(v['data'][:-1]),
+                         st.sampled_from([101, 127, -2, -128]).map(lambda x: v['data'][:-1] + [x]))
+    return _corrupt(draw, v, {'frame': frames, 'width': st.sampled_from([0, 1, 31, 2 ** 16, 2 ** 32 - 1]),
+                              'height': st.sampled_from([0, 2, 2 ** 31]), 'data': bad_data,
+                              'res': st.one_of(st.sampled_from([0.0, -0.05, 1e-30, 1e38, 3e38]), nasty_floats),
+                              'ox': nasty_floats, 'oy': nasty_floats,
+                              'yaw': st.one_of(st.sampled_from([1e-12, 1e-6, 0.3, math.pi]), nasty_floats)})
+
+
+def map_reference(v: dict, frame: str, max_cells: int) -> str | None:
+    """The README's map rules, independently of conversions.py: None (accepted) or the reason of the refusal."""
+    if v['frame'] not in ('', frame):
+        return 'INVALID_INPUT'
+    q = conv.yaw_to_quaternion(v['yaw'])
+    if not all(math.isfinite(x) for x in (v['ox'], v['oy'], q.z, q.w)):
+        return 'INVALID_INPUT'
+    if abs(math.atan2(2 * q.w * q.z, 1 - 2 * q.z * q.z)) > 1e-9 or max(abs(v['ox']), abs(v['oy'])) > 1e6:
+        return 'INVALID_INPUT'
+    res = float(np.float32(v['res']))
+    if v['width'] <= 0 or v['height'] <= 0 or not (math.isfinite(res) and res > 0):
+        return 'INVALID_INPUT'
+    if v['width'] * v['height'] > max_cells:
+        return 'LIMIT_EXCEEDED'
+    if len(v['data']) != v['width'] * v['height'] or any(not -1 <= x <= 100 for x in v['data']):
+        return 'INVALID_INPUT'
+    corners = (v['ox'], v['oy'], v['ox'] + v['width'] * res, v['oy'] + v['height'] * res)
+    return 'INVALID_INPUT' if max(abs(c) for c in corners) > 1e6 else None
+
+
+def grid_message(v: dict):
+    """The OccupancyGrid of ``occupancy_grids``' fields (raises what rclpy raises for a value it refuses)."""
+    from nav_msgs.msg import OccupancyGrid
+    msg = OccupancyGrid()
+    msg.header.frame_id = v['frame']
+    msg.info.width, msg.info.height, msg.info.resolution = v['width'], v['height'], v['res']
+    msg.info.origin.position.x, msg.info.origin.position.y = v['ox'], v['oy']
+    msg.info.origin.orientation = conv.yaw_to_quaternion(v['yaw'])
+    msg.data = v['data']
     return msg
 
 
@@ -202,6 +256,13 @@ def check_verified_path(path, start, goal, discs, bounds, robot_radius=0.0, tole
                   & (path[:, 1] >= ymin - eps) & (path[:, 1] <= ymax + eps)), f'{what}: path leaves the map'
     clearance = polyline_clearance(path, inflated(discs, robot_radius))
     assert clearance > 0, f'{what}: path collides (clearance {clearance})'
+
+
+def check_verified_map_path(path, start, goal, occupancy_map, discs, robot_radius, tolerance=0.0, what=''):
+    """A success on a map: as check_verified_path on the map's bounds and discs, and clear of every blocked cell."""
+    from map_checks import path_clear_of_cells
+    check_verified_path(path, start, goal, discs, occupancy_map.bounds, robot_radius, tolerance, what)
+    assert path_clear_of_cells(path, occupancy_map, robot_radius), f'{what}: path within the robot radius of a cell'
 
 
 def check_failed_answer(diag: dict, path, what=''):

@@ -1,14 +1,14 @@
 """The node's callbacks under fuzzing, driven in-process (no executor: the callbacks are called directly).
 
-For every MarkerArray, PoseStamped, PoseWithCovarianceStamped, GetPlan request, parameter value
-and scene file hypothesis makes up:
+For every MarkerArray, PoseStamped, PoseWithCovarianceStamped, GetPlan request, parameter value,
+scene file and OccupancyGrid (and every goal on a map) hypothesis makes up:
 
 - the callback raises nothing, even without the node's catch-all (the tests call the unwrapped
   function, so an exception the safety net would have hidden fails the test);
 - exactly one answer is published: a verified plan, or an empty plan whose diagnostics name a reason;
 - a refused input (INVALID_INPUT, LIMIT_EXCEEDED, a start/goal off the map) leaves the node's
   state snapshot exactly as it was; an accepted one moves to the next scene revision, and the
-  answer names it.
+  answer names it. On a map a verified plan is also clear of every blocked cell (map_checks).
 """
 from __future__ import annotations
 
@@ -31,9 +31,10 @@ from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.limits import MARKERS_PER_OBSTACLE
 from metric_planner_ros.ros.node import MetricPlannerNode
 from metric_planner_ros.ros.params import LIMIT_PARAMS, PARAMETERS
-from reliability_support import (REFUSALS, apply_markers_reference, check_failed_answer, check_verified_path,
-                                 float32_tolerance, make_node, marker_arrays, path_of, pose_stamped,
-                                 unwrapped)
+from metric_planner_ros.core.world.occupancy import OccupancyMap
+from reliability_support import (REFUSALS, apply_markers_reference, check_failed_answer, check_verified_map_path,
+                                 check_verified_path, float32_tolerance, grid_message, make_node, map_reference,
+                                 marker_arrays, occupancy_grids, path_of, pose_stamped, unwrapped)
 
 TRAIN = [[0.0, 0.0, 0.3], [0.5, 0.5, 0.3]]
 on_obstacles = unwrapped(MetricPlannerNode._on_obstacles)
@@ -41,6 +42,7 @@ on_goal = unwrapped(MetricPlannerNode._on_goal)
 on_initialpose = unwrapped(MetricPlannerNode._on_initialpose)
 on_make_plan = unwrapped(MetricPlannerNode._on_make_plan)
 on_set_parameters = unwrapped(MetricPlannerNode._on_set_parameters)
+on_map = unwrapped(MetricPlannerNode._on_map)
 
 
 @pytest.fixture(scope='module')
@@ -247,6 +249,8 @@ PARAM_VALUES = {
     'max_grid_cells': st.one_of(st.integers(0, 200000), st.sampled_from([120, 121, 1681, 1680, 2 ** 40])),
     'max_field_markers': st.one_of(st.integers(-1, 20000), st.sampled_from([121, 120, 2 ** 40])),
     'max_planning_time': st.one_of(st.floats(0.0, 5.0), any_float),
+    'allow_unknown': st.booleans(),
+    'max_map_cells': st.one_of(st.integers(-1, 5_000_000), st.sampled_from([0, 1, 2 ** 26, 2 ** 26 + 1, 2 ** 40])),
 }
 # mostly values of the right type (rclpy refuses the others before the node sees them)
 param_changes = st.sampled_from(sorted(PARAM_VALUES)).flatmap(
@@ -348,3 +352,153 @@ def test_the_parameter_callback_itself_defends_against_any_value(fz, changes):
         back = [Parameter(k, value=(list(v) if k == 'bounds' else v)) for k, v in before['cfg'].items()]
         assert on_set_parameters(node, back).successful
         assert node.snapshot()['cfg'] == before['cfg']
+
+
+# ---------------------------------------------------------------------------------- maps
+MAP_ROBOT = 0.05
+
+
+def base_map() -> OccupancyMap:
+    """3 m x 3 m round the default start and goal: a wall with a gap, an unknown block, the rest free."""
+    occ = np.zeros((30, 30), np.int8)
+    occ[14:16, 0:22] = 100
+    occ[4:9, 20:26] = -1
+    return OccupancyMap(occ, 0.1, (-1.5, -1.5, 0.0))
+
+
+@pytest.fixture(scope='module')
+def fz_map(ros):
+    """A node of its own (a map cannot be taken back by an input: the other fuzz tests plan without one)."""
+    node, rec = make_node(robot_radius=MAP_ROBOT)
+    yield node, rec
+    node.destroy_node()
+
+
+def reset_map(node):
+    on_map(node, conv.map_to_occupancy_grid(base_map(), 'map'))
+    for cb, msg in ((on_initialpose, conv.xy_to_pose_with_covariance(-1.0, -1.0, 'map')),
+                    (on_goal, conv.xy_to_pose_stamped(1.0, 1.0, 'map'))):
+        cb(node, msg)
+
+
+def check_map_answer(node, before, after, diags, plans, fields, label):
+    """As check_topic_answer, on the node's map: one answer; verified (clear of the cells) or a reason."""
+    assert len(diags) == 1 and len(plans) == 1, f'{label}: {len(diags)} diagnostics, {len(plans)} plans'
+    diag, path = diags[0], path_of(plans[0])
+    note(f"{label}: {diag['reason'] or 'verified plan'}")
+    assert diag['scene_revision'] == str(after['revision'])
+    if diag['success'] == 'true':
+        check_verified_map_path(path, after['start'], after['goal'], node.occupancy_map, list(after['discs'].values()),
+                                MAP_ROBOT, what=label)
+        assert len(fields) == 1 and fields[0].ok
+    else:
+        check_failed_answer(diag, path, label)
+    refused = diag['reason'] in REFUSALS or (diag['success'] == 'false' and after['revision'] == before['revision'])
+    if refused:
+        assert after == before, f'{label}: a refused input changed the state'
+    else:
+        assert after['revision'] == before['revision'] + 1
+    return diag, refused
+
+
+@fuzz(60)
+@given(v=occupancy_grids(), clean=st.booleans())
+def test_fuzzed_maps(fz_map, v, clean):
+    node, rec = fz_map
+    if clean or node.occupancy_map is None:
+        reset_map(node)
+    try:
+        msg = grid_message(v)
+    except (AssertionError, ValueError, TypeError, OverflowError):
+        assume(False)          # rclpy itself refuses the value (not representable in the message)
+    before, after, diags, plans, fields, _ = drive(node, rec, on_map, msg)
+    diag, refused = check_map_answer(node, before, after, diags, plans, fields, 'map')
+    expected = map_reference(v, 'map', node.get_parameter('max_map_cells').value)
+    assert refused == (expected is not None), (expected, diag)
+    if refused:
+        assert diag['reason'] == expected and diag['message'], diag
+    else:
+        m = node.occupancy_map
+        assert (m.width, m.height, m.origin[:2]) == (v['width'], v['height'], (v['ox'], v['oy']))
+        assert m.resolution == pytest.approx(float(np.float32(v['res'])), rel=1e-7)
+        np.testing.assert_array_equal(m.occupancy.ravel(), v['data'])
+
+
+@fuzz(50)
+@given(msg=pose_stamped(PoseStamped))
+def test_fuzzed_goal_poses_on_a_map(fz_map, msg):
+    """Goals in free, occupied and unknown cells, near and off the map: a blocked or unknown goal is a real state."""
+    node, rec = fz_map
+    m = node.occupancy_map
+    if m is None or m.width != 30 or node.snapshot()['start'] != (-1.0, -1.0):
+        reset_map(node)
+        m = node.occupancy_map
+    before, after, diags, plans, fields, _ = drive(node, rec, on_goal, msg)
+    diag, refused = check_map_answer(node, before, after, diags, plans, fields, 'goal on a map')
+    p, q = msg.pose.position, msg.pose.orientation
+    usable = msg.header.frame_id in ('', 'map') and all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+    xmin, xmax, ymin, ymax = m.bounds
+    if not usable:
+        assert refused and diag['reason'] == 'INVALID_INPUT', diag
+    elif not (xmin <= p.x <= xmax and ymin <= p.y <= ymax):
+        assert refused and diag['reason'] == 'GOAL_OUTSIDE_MAP', diag
+    else:
+        assert not refused and after['goal'] == (p.x, p.y), diag
+        state = m.cell_state(p.x, p.y)
+        if state == 'unknown':
+            assert diag['reason'] == 'GOAL_IN_UNKNOWN', diag
+        elif state == 'occupied':
+            assert diag['reason'] == 'GOAL_OCCUPIED', diag
+
+
+def test_maps_over_the_limits_are_refused_and_change_nothing(fz_map):
+    """Over max_map_cells by the claimed size (data short) or by the bytes (refused unread, raw callback)."""
+    from rclpy.serialization import serialize_message
+    node, rec = fz_map
+    reset_map(node)
+    on_map_raw = unwrapped(MetricPlannerNode._on_map_raw)
+    limit = node.get_parameter('max_map_cells').value
+    claimed = conv.map_to_occupancy_grid(base_map(), 'map')
+    claimed.info.width = claimed.info.height = 2 ** 32 - 1
+    side = math.isqrt(limit) + 1
+    big = serialize_message(conv.map_to_occupancy_grid(OccupancyMap(np.zeros((side, side), np.int8), 0.05), 'map'))
+    for label, callback, arg, reason, words in (
+            ('claimed size', on_map, claimed, 'LIMIT_EXCEEDED', 'over max_cells'),
+            ('bytes', on_map_raw, big, 'LIMIT_EXCEEDED', 'refused unread'),
+            ('unreadable bytes', on_map_raw, b'\x00\x01' * 20, 'INVALID_INPUT', 'not readable')):
+        before, after, diags, plans, fields, _ = drive(node, rec, callback, arg)
+        diag, refused = check_map_answer(node, before, after, diags, plans, fields, label)
+        assert refused and diag['reason'] == reason and words in diag['message'], (label, diag)
+
+
+def test_parameter_changes_on_a_map_keep_the_map_and_replan_on_it(fz_map, tmp_path):
+    """robot_radius and allow_unknown prepare the map again; a default_scene keeps the map; max_map_cells cannot
+    go below the map's cells."""
+    node, rec = fz_map
+    reset_map(node)
+    m, prepared = node.occupancy_map, node.map_preparations
+    for change, prepares in (({'robot_radius': 0.08}, True), ({'allow_unknown': True}, True),
+                             ({'allow_unknown': False}, True), ({'robot_radius': MAP_ROBOT}, True),
+                             ({'max_obstacles': 200}, False)):
+        before, mark = node.snapshot(), rec.mark()
+        assert all(r.successful for r in node.set_parameters([Parameter(k, value=v) for k, v in change.items()]))
+        diags, plans, _ = rec.since(mark)
+        assert node.occupancy_map is m and node.map_preparations == prepared + prepares, change
+        prepared = node.map_preparations
+        if not prepares:                                  # a limit: no revision, no plan
+            assert not plans and node.revision == before['revision']
+            continue
+        assert len(plans) == 1 and diags[-1]['source'] == 'parameters' and diags[-1]['map'] == '30x30', diags
+        if diags[-1]['success'] == 'true':
+            check_verified_map_path(path_of(plans[0]), (-1.0, -1.0), (1.0, 1.0), m.with_(
+                allow_unknown=node.get_parameter('allow_unknown').value), [], node.get_parameter('robot_radius').value)
+    before = node.snapshot()
+    result = node.set_parameters([Parameter('max_map_cells', value=899)])[0]
+    assert not result.successful and '900 cells' in result.reason and node.snapshot() == before
+    scene = tmp_path / 's.yaml'
+    scene.write_text('name: s\nbounds: [-1.5, 1.5, -1.5, 1.5]\nstart: [-1.2, -1.2]\ngoal: [1.2, 1.2]\n'
+                     'obstacles: [[0.5, -0.5, 0.1]]\n')
+    assert node.set_parameters([Parameter('default_scene', value=str(scene))])[0].successful
+    assert node.occupancy_map is m and node.snapshot()['discs'] == {('scene', 0): (0.5, -0.5, 0.1)}
+    assert node.set_parameters([Parameter('default_scene', value='')])[0].successful
+    on_obstacles(node, MarkerArray(markers=[Marker(action=Marker.DELETEALL)]))     # the other map tests plan without discs

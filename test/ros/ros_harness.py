@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: E402
-from nav_msgs.msg import Path as PathMsg  # noqa: E402
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
@@ -31,6 +31,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from metric_planner_ros.ros import conversions as conv  # noqa: E402
+from metric_planner_ros.ros.map_planning import MAP_QOS  # noqa: E402
 from metric_planner_ros.ros.node import MetricPlannerNode  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
@@ -86,6 +87,7 @@ class Harness:
         self.pub_obstacles = p.create_publisher(MarkerArray, 'obstacles', VOLATILE)
         self.pub_goal = p.create_publisher(PoseStamped, 'goal_pose', VOLATILE)
         self.pub_start = p.create_publisher(PoseWithCovarianceStamped, 'initialpose', VOLATILE)
+        self.pub_map = p.create_publisher(OccupancyGrid, 'map', MAP_QOS)        # as map_server: latched
         qos_hist = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         p.create_subscription(PathMsg, 'plan', self.plans.append, qos_hist)
@@ -107,11 +109,12 @@ class Harness:
         wait_for(lambda: len(self.fields) >= 1, what='the start-up metric field')
 
     # ------------------------------------------------------------------ inputs
-    def _send(self, pub, msg):
+    def _send(self, pub, msg, timeout=TIMEOUT):
         """Publish and wait for the plan the node publishes in answer (one per message)."""
         n_plan, n_diag = len(self.plans), len(self.diags)
         pub.publish(msg)
-        wait_for(lambda: len(self.plans) > n_plan and len(self.diags) > n_diag, what=f'a plan after {pub.topic_name}')
+        wait_for(lambda: len(self.plans) > n_plan and len(self.diags) > n_diag, timeout=timeout,
+                 what=f'a plan after {pub.topic_name}')
         time.sleep(0.05)   # nothing else should follow; make sure of it
         assert len(self.plans) == n_plan + 1, 'one input must produce exactly one plan'
         return self.plans[-1], diag_values(self.diags[-1])
@@ -121,6 +124,10 @@ class Harness:
 
     def set_obstacles(self, discs, frame='map'):
         return self.send_obstacles(conv.discs_to_marker_array(np.asarray(discs, float), frame, ns='test'))
+
+    def send_map(self, occupancy_map, frame='map', timeout=4 * TIMEOUT):
+        """Publish an OccupancyMap on ``map`` (latched); the first plan on a map may also prepare it."""
+        return self._send(self.pub_map, conv.map_to_occupancy_grid(occupancy_map, frame), timeout)
 
     def send_goal(self, x, y, frame='map'):
         return self._send(self.pub_goal, conv.xy_to_pose_stamped(x, y, frame))

@@ -7,12 +7,14 @@ import signal
 import subprocess
 
 import numpy as np
-from nav_msgs.msg import Path as PathMsg
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from visualization_msgs.msg import MarkerArray
 
+from map_checks import SANDBOX, path_clear_of_cells
 from metric_planner_ros.core.world.geometry import polyline_clearance
+from metric_planner_ros.core.world.occupancy import load_map
 from metric_planner_ros.ros import conversions as conv, scene_publisher
-from ros_harness import REPO, executable, late_join
+from ros_harness import REPO, executable, late_join, wait_for
 
 SCENE = executable('metric_planner_scene', 'metric_planner_ros.ros.scene_publisher')
 CLIENT = executable('metric_planner_client', 'metric_planner_ros.ros.client')
@@ -80,6 +82,61 @@ def test_scene_publisher_rejects_bad_files(tmp_path, capsys):
 def test_scene_publisher_times_out_without_a_node(ros, tmp_path):
     r = run(SCENE + [str(write_scene(tmp_path / 's.yaml')), '--timeout', '1'])
     assert r.returncode == 1 and 'timed out' in r.stderr
+
+
+def test_scene_publisher_sends_a_map_then_a_scene_on_it(harness, tmp_path):
+    f = tmp_path / 'sandbox_scene.yaml'
+    f.write_text('name: sb\nbounds: [-10, 9.2, -10, 9.2]\nstart: [-2.0, -0.5]\ngoal: [1.5, 0.5]\nobstacles: []\n')
+    r = run(SCENE + [str(f), '--map', str(SANDBOX), '--wait-plan', '--timeout', '60'], timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert 'sent map' in r.stdout and '384 x 384 cells at 0.05 m' in r.stdout and 'plan with' in r.stdout
+    sandbox = load_map(SANDBOX)
+    m = harness.node.occupancy_map
+    np.testing.assert_array_equal(m.occupancy, sandbox.occupancy)
+    assert m.bounds == sandbox.bounds
+    path = conv.path_from_msg(harness.plans[-1])
+    np.testing.assert_allclose(path[[0, -1]], [[-2.0, -0.5], [1.5, 0.5]])
+    assert path_clear_of_cells(path, sandbox, 0.0)
+
+
+def test_scene_publisher_stays_to_serve_the_map_latched_in_its_frame(ros):
+    import rclpy
+    proc = subprocess.Popen(SCENE + ['--map', str(SANDBOX), '--stay', '--frame', 'world'], cwd=REPO,
+                            env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = rclpy.create_node('map_probe')
+    try:
+        wait_for(lambda: probe.count_publishers('/map') > 0, timeout=60, what='the map publisher')   # no node needed
+        got = late_join({'map': OccupancyGrid}, timeout=60)['map']       # a late joiner, as from map_server
+        assert got.header.frame_id == 'world' and (got.info.width, got.info.height) == (384, 384)
+        back = conv.occupancy_grid_to_map(got, 'world', 10 ** 6)
+        np.testing.assert_array_equal(back.occupancy, load_map(SANDBOX).occupancy)
+    finally:
+        probe.destroy_node()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    assert 'serving the map' in out and 'Traceback' not in out
+
+
+def test_scene_publisher_rejects_bad_map_files_naming_the_field(tmp_path, capsys):
+    good = SANDBOX.read_text()
+    (tmp_path / 'garbage.pgm').write_bytes(b'P5\n# not really\n10 10\n255\n' + b'\x00' * 7)   # truncated pixels
+    cases = {
+        'resolution': good.replace('resolution: 0.050000', 'resolution: -0.05'),
+        'origin': good.replace('origin: [-10.000000, -10.000000, 0.000000]', 'origin: [.nan, 0, 0]'),
+        'image': good.replace('image: tb3_sandbox.pgm', 'image: missing.pgm'),
+        'BAD_IMAGE': good.replace('image: tb3_sandbox.pgm', 'image: garbage.pgm'),
+        'occupied_thresh': good.replace('occupied_thresh: 0.65', 'occupied_thresh: 1.5'),
+    }
+    for field, text in cases.items():
+        f = tmp_path / f'{field}.yaml'
+        f.write_text(text)
+        assert scene_publisher.main(['--map', str(f)]) == 2, field
+        err = capsys.readouterr().err
+        assert f.name in err and field in err, (field, err)
+    assert scene_publisher.main([]) == 2 and 'give a scene file, --map' in capsys.readouterr().err
+    r = run(SCENE + ['--map', str(tmp_path / 'resolution.yaml')])
+    assert r.returncode == 2 and 'resolution: must be > 0' in r.stderr
 
 
 # ---------------------------------------------------------------------------------- metric_planner_client
