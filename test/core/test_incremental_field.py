@@ -22,7 +22,9 @@ def _planner(kind: str, **options) -> MetricPlanner:
 
 @pytest.fixture(scope="module", params=["absolute", "local"])
 def planners(request):
-    return _planner(request.param), _planner(request.param, incremental=False)
+    inc = _planner(request.param)
+    inc.field.max_share = 1.0       # always update incrementally (by default a large update computes everything)
+    return inc, _planner(request.param, incremental=False)
 
 
 def _scene(rng, n: int) -> Scene:
@@ -115,3 +117,21 @@ def test_an_unchanged_scene_is_served_from_the_cache():
     planner.plan(scene)
     planner.plan(scene, start=scene.start + 0.01)
     assert planner.last_field_update.mode == "cached"
+
+
+def test_an_update_that_reaches_most_tiles_computes_the_whole_field_instead():
+    planner = _planner("local")
+    rng = np.random.default_rng(5)
+    obs = np.column_stack([rng.uniform(-0.8, 0.8, (30, 2)), np.full(30, 0.12)])
+    obs = obs[np.hypot(obs[:, 0] + 0.95, obs[:, 1] + 0.95) > 0.3]
+    obs = obs[np.hypot(obs[:, 0] - 0.95, obs[:, 1] - 0.95) > 0.3]
+    scene = Scene(name="dense", bounds=(-1.0, 1.0, -1.0, 1.0), start=np.array([-0.95, -0.95]),
+                  goal=np.array([0.95, 0.95]), obstacles=obs)
+    planner.plan(scene)
+    everything = _moved(np.random.default_rng(6), scene, len(scene.obstacles), resize=False)
+    planner.plan(everything)
+    assert planner.last_field_update.mode == "full"
+    planner.field.max_share = 1.0
+    planner.plan(_moved(np.random.default_rng(7), everything, len(scene.obstacles), resize=False))
+    assert planner.last_field_update.mode == "incremental"
+    assert planner.last_field_update.tiles > 0.4 * planner.last_field_update.of

@@ -49,6 +49,8 @@ class MetricField:
         # float32 twin for the torch lattice field (memory-bound elementwise work); exact costs use float64
         self._model32 = copy.deepcopy(model).float()
         self._router = None
+        self._boxes = None            # (tile points, their bounding boxes) of the last lattice updated
+        self.max_share = 0.4          # lattice_update: beyond this share of tiles to recompute, compute them all
         if is_stock_metricnet(model):
             router = CompiledRouter(model)
             if router.usable and self._agrees(router):
@@ -119,7 +121,9 @@ class MetricField:
         composed again; every other tile keeps its values, which are bit-identical to a full ``lattice``
         (a tile's sum runs over its live keypoints in index order, and no changed one is live there).
         Returns (LatticeField, changed keypoints, recomputed tiles), or None when it does not apply (torch
-        path, another goal or keypoint count)."""
+        path, another goal or keypoint count) or does not pay: more than ``max_share`` of the tiles to
+        recompute (``self.max_share``, 0.4: copying the rest then costs about as much as composing them;
+        measured by bench/incremental.py)."""
         if tables is None or prev.tables is None:
             return None
         changed = tables.changed_keypoints(prev.tables)
@@ -129,7 +133,9 @@ class MetricField:
         starts, ends = _range_arrays(ranges)
         dirty = np.zeros(len(ranges), dtype=bool)
         if len(changed):
-            boxes = _tile_boxes(tile_pts, starts)
+            if self._boxes is None or self._boxes[0] is not tile_pts:
+                self._boxes = (tile_pts, _tile_boxes(tile_pts, starts))
+            boxes = self._boxes[1]
             cut = math.log(FIELD_CUTOFF)
             for tab in (prev.tables, tables):
                 r2, g2 = tab.supports(cut)
@@ -137,6 +143,8 @@ class MetricField:
                 g_changed = g2[changed]
                 if np.any(g_changed > 0):
                     dirty |= _boxes_within(boxes, tab.goal.reshape(1, 2), g_changed.max(keepdims=True))
+        if dirty.sum() > self.max_share * len(dirty):
+            return None
         out = LatticeField(prev.h.copy(), prev.gxx.copy(), prev.gxy.copy(), prev.gyy.copy(), tables,
                            prev.live.copy(), prev.tile_lo.copy())
         idx = np.flatnonzero(dirty)

@@ -89,3 +89,176 @@ def raster_guarded_edges(lat: Lattice, unsafe: np.ndarray, resolution: float, or
     xmin, _, ymin, _ = lat.bounds
     return _raster_guard(unsafe, float(resolution), float(origin[0]), float(origin[1]), lat.nx, lat.ny, float(xmin),
                          float(ymin), lat.hx, lat.hy, lat.dj, lat.di, lat.mirror, lat.positive)
+
+
+# ---------------------------------------------------------------------------- exact clearance (compiled)
+# The same quantity as ``world.grid_geometry.GridGeometry.polyline_clearance`` (exact distance from a polyline
+# to the blocked squares, minus the robot radius; test/core/test_map_collision.py compares the two), computed in
+# one compiled call instead of a numpy call per segment piece.
+
+@njit
+def _box_distance(px, py, x0, x1, y0, y1):
+    dx = max(max(x0 - px, px - x1), 0.0)
+    dy = max(max(y0 - py, py - y1), 0.0)
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit
+def _point_segment(px, py, ax, ay, bx, by):
+    vx, vy = bx - ax, by - ay
+    L2 = vx * vx + vy * vy
+    t = 0.0
+    if L2 > 0.0:
+        t = min(max(((px - ax) * vx + (py - ay) * vy) / L2, 0.0), 1.0)
+    ex, ey = ax + t * vx - px, ay + t * vy - py
+    return math.sqrt(ex * ex + ey * ey)
+
+
+@njit
+def _segment_box(ax, ay, bx, by, x0, x1, y0, y1):
+    """Exact distance from segment [a, b] to the closed box: 0 if they meet (slab test), else the least of the
+    endpoint-to-box and corner-to-segment distances (attained at a vertex of one of two disjoint convex sets)."""
+    lo, hi = 0.0, 1.0
+    meet = True
+    for p, q, l, h in ((ax, bx - ax, x0, x1), (ay, by - ay, y0, y1)):
+        if q == 0.0:
+            if p < l or p > h:
+                meet = False
+        else:
+            t1, t2 = (l - p) / q, (h - p) / q
+            lo = max(lo, min(t1, t2))
+            hi = min(hi, max(t1, t2))
+    if meet and lo <= hi:
+        return 0.0
+    d = min(_box_distance(ax, ay, x0, x1, y0, y1), _box_distance(bx, by, x0, x1, y0, y1))
+    d = min(d, _point_segment(x0, y0, ax, ay, bx, by))
+    d = min(d, _point_segment(x1, y0, ax, ay, bx, by))
+    d = min(d, _point_segment(x0, y1, ax, ay, bx, by))
+    d = min(d, _point_segment(x1, y1, ax, ay, bx, by))
+    return d
+
+
+@njit
+def _cell_lo(v, origin, res, n):
+    return max(int(math.floor((v - origin) / res)) - 1, 0)
+
+
+@njit
+def _cell_hi(v, origin, res, n):
+    return min(int(math.floor((v - origin) / res)) + 1, n - 1)
+
+
+@njit
+def _piece_distance(boundary, res, ox, oy, ax, ay, bx, by, limit):
+    """Exact distance from [a, b] to the boundary squares when it is < limit, else some value >= limit. The
+    search box (the segment's bounding box grown by R, one cell of slack) grows until the nearest square found
+    lies within R, R reaches ``limit`` or the box covers the grid (as ``GridGeometry._piece``)."""
+    H, W = boundary.shape
+    R = 2.0 * res
+    xlo, xhi, ylo, yhi = min(ax, bx), max(ax, bx), min(ay, by), max(ay, by)
+    while True:
+        Rq = min(R, limit)
+        i0, i1 = _cell_lo(ylo - Rq, oy, res, H), _cell_hi(yhi + Rq, oy, res, H)
+        j0, j1 = _cell_lo(xlo - Rq, ox, res, W), _cell_hi(xhi + Rq, ox, res, W)
+        whole = i0 == 0 and j0 == 0 and i1 == H - 1 and j1 == W - 1
+        dmin = np.inf
+        for i in range(i0, i1 + 1):
+            y0 = oy + i * res
+            for j in range(j0, j1 + 1):
+                if boundary[i, j]:
+                    x0 = ox + j * res
+                    d = _segment_box(ax, ay, bx, by, x0, x0 + res, y0, y0 + res)
+                    if d < dmin:
+                        dmin = d
+        if dmin <= Rq or whole or Rq >= limit:
+            return dmin
+        R = dmin if dmin < np.inf else R * 4.0
+
+
+@njit
+def _in_blocked(blocked, res, ox, oy, px, py):
+    """The point lies on or inside a blocked square (the 3 x 3 cells round the one it falls in)."""
+    H, W = blocked.shape
+    fi, fj = (py - oy) / res, (px - ox) / res
+    if not (-2.0 <= fi <= H + 2.0 and -2.0 <= fj <= W + 2.0):
+        return False
+    ci, cj = int(math.floor(fi)), int(math.floor(fj))
+    for i in range(ci - 1, ci + 2):
+        for j in range(cj - 1, cj + 2):
+            if 0 <= i < H and 0 <= j < W and blocked[i, j]:
+                x0, y0 = ox + j * res, oy + i * res
+                if x0 <= px <= x0 + res and y0 <= py <= y0 + res:
+                    return True
+    return False
+
+
+@njit
+def _polyline_distance(blocked, boundary, res, ox, oy, path, piece):
+    """Exact distance from the polyline (N, 2) to the blocked squares (0 when it touches one), +inf if none."""
+    N = path.shape[0]
+    for k in range(N):
+        if _in_blocked(blocked, res, ox, oy, path[k, 0], path[k, 1]):
+            return 0.0
+    best = np.inf
+    if N == 1:
+        return _piece_distance(boundary, res, ox, oy, path[0, 0], path[0, 1], path[0, 0], path[0, 1], np.inf)
+    for k in range(N - 1):
+        ax, ay, bx, by = path[k, 0], path[k, 1], path[k + 1, 0], path[k + 1, 1]
+        n = max(1, int(math.ceil(math.sqrt((bx - ax) ** 2 + (by - ay) ** 2) / piece)))
+        for p in range(n):
+            f0, f1 = p / n, (p + 1) / n
+            px0, py0 = ax + (bx - ax) * f0, ay + (by - ay) * f0
+            px1, py1 = (ax + (bx - ax) * f1, ay + (by - ay) * f1) if p + 1 < n else (bx, by)
+            best = min(best, _piece_distance(boundary, res, ox, oy, px0, py0, px1, py1, best))
+            if best == 0.0:
+                return 0.0
+    return best
+
+
+def polyline_clearance(grid, path, robot_radius: float) -> float:
+    """Exact clearance of a polyline (N, 2) against ``grid`` (a ``world.grid_geometry.GridGeometry``): the
+    distance to the nearest blocked square minus ``robot_radius`` (-robot_radius when it touches one, +inf when
+    nothing is blocked), the value of ``grid.polyline_clearance``, compiled."""
+    P = np.ascontiguousarray(np.asarray(path, dtype=np.float64).reshape(-1, 2))
+    if not grid.any_blocked or len(P) == 0:
+        return math.inf
+    ox, oy = grid.origin
+    d = _polyline_distance(grid.blocked, grid.boundary, float(grid.resolution), float(ox), float(oy), P,
+                           32.0 * float(grid.resolution))
+    return float(d) - float(robot_radius)
+
+
+# ---------------------------------------------------------------------------- graph components (compiled)
+@njit
+def _components(removed, nx, ny, dj, di):
+    N, D = removed.shape
+    label = np.full(N, -1, dtype=np.int32)
+    stack = np.empty(N, dtype=np.int64)
+    c = 0
+    for s in range(N):
+        if label[s] >= 0:
+            continue
+        label[s] = c
+        stack[0] = s
+        top = 1
+        while top > 0:
+            top -= 1
+            u = stack[top]
+            i, j = u // nx, u % nx
+            for k in range(D):
+                ti, tj = i + di[k], j + dj[k]
+                if removed[u, k] or ti < 0 or ti >= ny or tj < 0 or tj >= nx:
+                    continue
+                v = ti * nx + tj
+                if label[v] < 0:
+                    label[v] = c
+                    stack[top] = v
+                    top += 1
+        c += 1
+    return label
+
+
+def graph_components(lat: Lattice, removed: np.ndarray) -> np.ndarray:
+    """(nodes,) int32 connected-component label of every node of the graph whose edges are the lattice offsets
+    inside the grid minus ``removed`` (symmetric). A node without edges is a component of its own."""
+    return _components(removed, lat.nx, lat.ny, lat.dj, lat.di)

@@ -1,20 +1,25 @@
 """Planning on a real map (an OccupancyMap): prepared once, then queried with many starts and goals.
 
-Preparation (``prepare_map``), everything that does not depend on the goal:
+Preparation (``prepare_map``), everything that does not depend on the goal, on the part of the map planning
+needs (the free cells' bounding box grown by ``MAP_CROP_MARGIN``; a SLAM map's unknown border is not planned on):
 
-  discs   the blocked cells as the paper's primitive (``world.decompose``), plus extra discs (e.g. markers);
+  discs   the blocked cells as the paper's primitive (``world.decompose``, radii at most ``MAP_MAX_DISC_RADIUS``,
+          reaching at most ``MAP_COVER_OVERSHOOT`` cells past the cells), plus extra discs (e.g. markers);
   field   H of the obstacle keypoints on the lattice (spacing: the map's resolution, or ``resolution``),
           compiled, with the Composer's spatial bins; a goal-free model (features="local", goal="local")
-          has obstacle terms that do not depend on the goal;
+          has obstacle terms that do not depend on the goal; only points in safe cells are evaluated;
   guard   the edges whose segment meets a cell within robot_radius + margin of a blocked cell
-          (``plan.map_collision``; the grid itself, Nav2's inscribed-radius convention);
+          (``plan.map_collision``; the grid itself, Nav2's inscribed-radius convention), and the graph's
+          connected components;
   graph   Simpson edge costs under the obstacles' G.
 
 A query (``plan_on_map``) adds the goal keypoint's windowed term where it reaches (its support is a
-disc of ``GOAL_REACH`` median radii round the goal), recomputes G and the edges there, runs A*, smooths,
-restores the prepared arrays, and verifies the path against the blocked cells exactly
-(``world.grid_geometry``) and against the extra discs. A model whose obstacle terms see the goal is
-recomputed in full for every query (correct, slower).
+disc of ``GOAL_REACH`` median radii round the goal), recomputes G and the edges there, joins start and goal to
+nodes of one component, runs A*, smooths, restores the prepared arrays, and verifies the path against the
+blocked cells exactly (``plan.map_collision.polyline_clearance``, compiled, the value of ``world.grid_geometry``)
+and against the extra discs. A model whose obstacle terms see the goal is recomputed in full for every query
+(correct, slower). ``python -m bench.maps`` measures all of it against a grid optimum and peers
+(docs/PERFORMANCE.md, "Real maps").
 """
 from __future__ import annotations
 
@@ -33,13 +38,20 @@ from ..world.grid_geometry import GridGeometry
 from ..world.occupancy import OccupancyMap
 from .collision import guarded_edges
 from .graph import edge_costs, update_edge_costs
+from .blas import single_threaded_blas
 from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_shape
-from .map_collision import raster_guarded_edges, unsafe_cells
+from .map_collision import graph_components, polyline_clearance as grid_polyline_clearance, raster_guarded_edges, \
+    unsafe_cells
 from .result import PlanResult, failed
 from .search import node_chain, shortest_path
 from .smoother import smooth
 
 MAP_REFINE_POINTS = 256      # the smoother's point budget on maps (long paths)
+# The choices below and the measurements behind them: docs/DESIGN.md, "Planning on maps".
+MAP_MAX_DISC_RADIUS = 0.5    # m: larger discs than the training scenes' radii gave one trained model saturated fields
+MAP_COVER_OVERSHOOT = 1.5    # cells a disc may reach past the blocked cells (the guard is the grid, not the discs)
+MAP_CROP_MARGIN = 1.0        # m round the free cells' bounding box: the part of the map planned on
+MAP_FIELD_CUTOFF = 1e-5      # the Composer's per-term cut-off on the map lattice (H moves by <= 18x it per keypoint)
 
 
 @dataclass
@@ -64,36 +76,67 @@ class PreparedMap:
     removed: np.ndarray | None = None
     graph: np.ndarray | None = None
     lambda_min: float = 1.0
+    components: np.ndarray | None = None   # per graph node, its connected component (entry nodes share one)
     timings: dict = field(default_factory=dict)
+    _penalty_tree: object = None           # k-d tree of the inflated discs' centres (built by the first query)
 
     @property
     def n_discs(self) -> int:
         return len(self.discs)
 
 
-def _lattice(planner, m: OccupancyMap, resolution: float | None) -> Lattice:
+def _crop(m: OccupancyMap, margin: float) -> tuple[int, int, int, int]:
+    """Cell rows [i0, i1) and columns [j0, j1) of the part of the map that planning needs: the free cells'
+    bounding box grown by ``margin`` (clipped to the map; an even number of cells where the map allows, so that
+    graph nodes sit on cell corners as on a whole even-sized map). Every usable start or goal lies in a free
+    cell, hence inside; blocked cells outside are farther than ``margin`` from any free cell."""
+    free = ~m.blocked
+    rows, cols = np.flatnonzero(free.any(1)), np.flatnonzero(free.any(0))
+    if not len(rows):
+        return 0, m.height, 0, m.width
+    pad = int(math.ceil(margin / m.resolution))
+    out = []
+    for lo, hi, n in ((rows[0], rows[-1] + 1, m.height), (cols[0], cols[-1] + 1, m.width)):
+        lo, hi = max(0, lo - pad), min(n, hi + pad)
+        if (hi - lo) % 2:
+            hi, lo = (hi + 1, lo) if hi < n else (hi, max(0, lo - 1))
+        out += [lo, hi]
+    return tuple(int(v) for v in out)
+
+
+def _lattice(planner, m: OccupancyMap, resolution: float | None, bounds) -> Lattice:
     res = float(resolution or planner.resolution or m.resolution)
     offsets = OFFSETS_16 if planner.neighbourhood == 16 else OFFSETS_8
-    nx, ny = graph_shape(m.bounds, res * planner.search_stride)
+    nx, ny = graph_shape(bounds, res * planner.search_stride)
     if (2 * nx - 1) * (2 * ny - 1) > planner.max_lattice_points:
         raise ValueError(f"resolution {res} m gives a lattice over max_lattice_points {planner.max_lattice_points} "
                          f"on a {m.width}x{m.height} map")
-    return Lattice(m.bounds, nx, ny, offsets)
+    return Lattice(bounds, nx, ny, offsets)
 
 
 def prepare_map(planner, m: OccupancyMap, robot_radius: float | None = None, extra_discs=None,
                 resolution: float | None = None) -> PreparedMap:
     """Everything of a map that does not depend on the goal (module docstring); timings in ``.timings`` (ms)."""
+    with single_threaded_blas():
+        return _prepare_map(planner, m, robot_radius, extra_discs, resolution)
+
+
+def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution) -> PreparedMap:
     t0 = time.perf_counter()
     r = planner.robot_radius if robot_radius is None else float(robot_radius)
     blocked = m.blocked
-    cover = cover_with_discs(blocked, m.resolution, m.origin[:2]) if blocked.any() else None
+    i0, i1, j0, j1 = _crop(m, MAP_CROP_MARGIN)
+    res, (ox, oy) = m.resolution, m.origin[:2]
+    sub = blocked[i0:i1, j0:j1]
+    cover = cover_with_discs(sub, res, (ox + j0 * res, oy + i0 * res), max_radius=max(MAP_MAX_DISC_RADIUS, res),
+                             max_overshoot=MAP_COVER_OVERSHOOT * res, area_samples=1) if sub.any() else None
     extra = np.asarray(extra_discs if extra_discs is not None else np.zeros((0, 3)), float).reshape(-1, 3)
     discs = np.concatenate([cover.discs if cover is not None else np.zeros((0, 3)), extra])
     t1 = time.perf_counter()
-    grid = GridGeometry(blocked, m.resolution, m.origin[:2])
-    unsafe = unsafe_cells(blocked, m.resolution, r + planner.guard_margin)
-    lat = _lattice(planner, m, resolution)
+    grid = GridGeometry(blocked, res, (ox, oy))
+    unsafe = np.ones(blocked.shape, dtype=bool)      # outside the crop every cell is blocked or near one
+    unsafe[i0:i1, j0:j1] = unsafe_cells(sub, res, r + planner.guard_margin)
+    lat = _lattice(planner, m, resolution, (ox + j0 * res, ox + j1 * res, oy + i0 * res, oy + i1 * res))
     cfg = planner.model.cfg
     prep = PreparedMap(m, r, discs, extra, grid, unsafe, lat,
                        planner.compiled and cfg.features == "local" and cfg.goal == "local")
@@ -103,10 +146,11 @@ def prepare_map(planner, m: OccupancyMap, robot_radius: float | None = None, ext
             prep.removed |= guarded_edges(lat, inflate(extra, r), planner.guard_margin)
     else:                                            # metric only: the learned metric alone keeps the path out
         prep.removed = np.zeros((lat.size, len(lat.offsets)), dtype=bool)
+    prep.components = graph_components(lat, prep.removed)
     t2 = time.perf_counter()
     prep.timings = {"decompose": (t1 - t0) * 1e3, "guard": (t2 - t1) * 1e3}
     if prep.reusable:
-        tab = prep.tables = planner.field.tables(discs, np.array(m.bounds[::2]))   # obstacle rows ignore the goal
+        tab = prep.tables = planner.field.tables(discs, np.array(lat.bounds[::2]))   # obstacle rows ignore the goal
         K = tab.K - 1
         prep.obstacles = SceneTables(tab.wg[:K], tab.wo[:K], tab.hp[:K], tab.cg[:K], tab.co[:K], tab.blend[:K],
                                      tab.keypoints[:K], tab.goal)
@@ -122,37 +166,47 @@ def prepare_map(planner, m: OccupancyMap, robot_radius: float | None = None, ext
     return prep
 
 
-SATURATED = 1e4      # unbounded iso H given to lattice points the guard keeps the robot out of (bounds to h_max/√2)
+def _safe_points(prep: PreparedMap, lat: Lattice) -> np.ndarray:
+    """bool (my*mx,) in lattice order: the half-lattice point lies in a safe cell (per-axis cell indices: the
+    lattice is a product of two linspaces, so this is the per-point floor rule at a fraction of its cost)."""
+    m = prep.map
+    xmin, xmax, ymin, ymax = lat.bounds
+    j = np.clip(((np.linspace(xmin, xmax, lat.mx) - m.origin[0]) // m.resolution).astype(np.intp), 0, m.width - 1)
+    i = np.clip(((np.linspace(ymin, ymax, lat.my) - m.origin[1]) // m.resolution).astype(np.intp), 0, m.height - 1)
+    return ~prep.unsafe[np.ix_(i, j)].ravel()
 
 
 def _obstacle_field(planner, prep: PreparedMap, pts: np.ndarray, ranges):
     """Unbounded obstacle H rows (3, P) in tile order and the live tiles.
 
     With the guard on, only lattice points in safe cells are evaluated: an edge the guard keeps never has a
-    sample in an unsafe cell, so G there never enters a cost; those points get a saturated isotropic H (the
-    smoother's interpolated field then rises towards the walls). Without the guard every point is evaluated."""
-    m, P = prep.map, len(pts)
+    sample in an unsafe cell, so G there never enters a cost. Those points get a neutral isotropic H, the median
+    of the evaluated points' isotropic part (0 when most of free space has no live term): they only enter the
+    smoother's bilinear field, which must not rise (or fall) towards the walls there -- a saturated value pushed
+    refined paths a lattice spacing off the walls and the exact cost then rejected them. The smoother's
+    penalty discs and the exact verification keep paths out of the walls. Without the guard every point is
+    evaluated."""
+    P = len(pts)
+    perm = prep.lattice.tiles(True, TILE)[0]
     hc = np.zeros((3, P), np.float32)
     live = np.zeros(len(ranges), bool)
-    if planner.guard:
-        j = np.clip(((pts[:, 0] - m.origin[0]) // m.resolution).astype(np.intp), 0, m.width - 1)
-        i = np.clip(((pts[:, 1] - m.origin[1]) // m.resolution).astype(np.intp), 0, m.height - 1)
-        need = ~prep.unsafe[i, j]
-    else:
-        need = np.ones(P, dtype=bool)
+    need = _safe_points(prep, prep.lattice)[perm] if planner.guard else np.ones(P, dtype=bool)
     starts = np.array([a for a, _ in ranges])
-    hc[0, ~need] = hc[2, ~need] = SATURATED
-    live |= np.add.reduceat(~need, starts) > 0
-    if prep.obstacles.K == 0 or not need.any():
-        return hc, live
     counts = np.add.reduceat(need, starts)
-    tiles = np.flatnonzero(counts)
-    ends = np.cumsum(counts[tiles])
-    sel = np.flatnonzero(need)
-    sub, sub_live = compose_rows(prep.obstacles, pts[sel], np.float32, ranges=list(zip(ends - counts[tiles], ends)),
-                                 cutoff=FIELD_CUTOFF, return_live=True)
-    hc[:, sel] = sub
-    live[tiles] |= sub_live
+    if prep.obstacles.K and need.any():
+        tiles = np.flatnonzero(counts)
+        ends = np.cumsum(counts[tiles])
+        sel = np.flatnonzero(need)
+        sub, sub_live = compose_rows(prep.obstacles, pts[sel], np.float32,
+                                     ranges=list(zip(ends - counts[tiles], ends)), cutoff=MAP_FIELD_CUTOFF,
+                                     return_live=True)
+        hc[:, sel] = sub
+        live[tiles] |= sub_live
+        fill = float(np.median(0.5 * (sub[0, ::7] + sub[2, ::7]))) if sub_live.any() else 0.0
+        if fill != 0.0:
+            hc[0, ~need] = hc[2, ~need] = fill
+            sizes = np.diff(np.append(starts, P))
+            live |= counts < sizes
     return hc, live
 
 
@@ -263,9 +317,9 @@ def _field_for(planner, prep: PreparedMap, goal: np.ndarray):
     return tab, h, tuple(g), lam, edge_costs(lat, *g, prep.removed), lambda: None
 
 
-def _entry_node(prep: PreparedMap, p: np.ndarray, margin: float) -> int | None:
-    """The graph node a point joins: the nearest node within ``lattice.entry_radius()`` that lies in a safe cell
-    (so it has edges) and is reached by a straight segment the exact geometry clears by ``margin``."""
+def _entry_candidates(prep: PreparedMap, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(nodes, components) the point may join, nearest first: graph nodes within ``lattice.entry_radius()`` that
+    lie in a safe cell."""
     lat, m = prep.lattice, prep.map
     xmin, _, ymin, _ = lat.bounds
     rad = lat.entry_radius()
@@ -277,28 +331,77 @@ def _entry_node(prep: PreparedMap, p: np.ndarray, margin: float) -> int | None:
     i = np.clip(((q[:, 1] - m.origin[1]) // m.resolution).astype(np.intp), 0, m.height - 1)
     keep = ~prep.unsafe[i, j]
     nodes, q = nodes[keep], q[keep]
-    for k in np.argsort(np.hypot(*(q - p).T), kind="stable"):
-        seg = np.stack([p, q[k]])
-        if _clearance(prep, seg) > margin:
-            return int(nodes[k])
+    nodes = nodes[np.argsort(np.hypot(*(q - p).T), kind="stable")]
+    return nodes, prep.components[nodes]
+
+
+def _entry_nodes(prep: PreparedMap, start: np.ndarray, goal: np.ndarray, margins) -> tuple[int, int] | None:
+    """The graph nodes start and goal join: nearest first, reached by a straight segment the exact geometry clears
+    by the point's margin, and in one connected component of the graph (a node whose edges the guard all removed
+    is a component of its own: joining it answered feasible queries with NO_VALID_PATH). None if no such pair."""
+    ends = [_entry_candidates(prep, p) for p in (start, goal)]
+    common = set(ends[0][1].tolist()) & set(ends[1][1].tolist())
+    ok = [{}, {}]                                    # node -> segment clear, per end
+
+    def clear(e, node):
+        if node not in ok[e]:
+            p = (start, goal)[e]
+            ok[e][node] = _clearance(prep, np.stack([p, prep.lattice.nodes[node]])) > margins[e]
+        return ok[e][node]
+
+    for s_node, lab in zip(*ends[0]):
+        if lab not in common or not clear(0, int(s_node)):
+            continue
+        for t_node, lab_t in zip(*ends[1]):
+            if lab_t == lab and clear(1, int(t_node)):
+                return int(s_node), int(t_node)
+        common.discard(lab)                          # no goal node of this component is reachable
     return None
 
 
 def _penalty_discs(prep: PreparedMap, path: np.ndarray, reach: float) -> np.ndarray:
-    """The discs (inflated by the robot radius) within ``reach`` of the path: the smoother keeps out of them."""
-    d = inflate(prep.discs, prep.robot_radius)
-    if len(d) == 0:
+    """The discs (inflated by the robot radius) within ``reach`` of the path: the smoother keeps out of them.
+    The k-d tree of their centres is built by the first query of a prepared map and kept."""
+    if prep._penalty_tree is None:
+        from scipy.spatial import cKDTree
+        d = inflate(prep.discs, prep.robot_radius)
+        prep._penalty_tree = (d, cKDTree(d[:, :2]) if len(d) else None, float(d[:, 2].max()) if len(d) else 0.0)
+    d, tree, r_max = prep._penalty_tree
+    if tree is None:
         return d
-    from scipy.spatial import cKDTree
     pts = np.concatenate([path, 0.5 * (path[1:] + path[:-1])])
-    near = cKDTree(d[:, :2]).query_ball_point(pts, reach + float(d[:, 2].max()))
+    near = tree.query_ball_point(pts, reach + r_max)
     idx = np.unique(np.concatenate([np.asarray(n, dtype=np.intp) for n in near]))
     return d[idx]
 
 
+def _smoother_field(prep: PreparedMap, h: np.ndarray, grid_path: np.ndarray, reach: float):
+    """(lattice, H) the smoother reads. The geodesics of c·G are those of G, but its spring and penalty weights
+    are fixed: when G along the grid path is far from 1 (median isotropic part of H beyond +-1, e.g. a saturated
+    field), the smoother gets a window of the field round the path with that median subtracted."""
+    lat = prep.lattice
+    xmin, _, ymin, _ = lat.bounds
+    cj = np.clip(np.rint((grid_path[:, 0] - xmin) / lat.hx).astype(np.intp), 0, lat.nx - 1)
+    ci = np.clip(np.rint((grid_path[:, 1] - ymin) / lat.hy).astype(np.intp), 0, lat.ny - 1)
+    half = (2 * ci) * lat.mx + 2 * cj
+    c = float(np.median(0.5 * (h[half, 0] + h[half, 2])))
+    if abs(c) <= 1.0:
+        return lat, h
+    pad = int(math.ceil(reach / min(lat.hx, lat.hy))) + 2
+    c0, c1 = max(0, int(cj.min()) - pad), min(lat.nx - 1, int(cj.max()) + pad)
+    r0, r1 = max(0, int(ci.min()) - pad), min(lat.ny - 1, int(ci.max()) + pad)
+    win = Lattice((xmin + c0 * lat.hx, xmin + c1 * lat.hx, ymin + r0 * lat.hy, ymin + r1 * lat.hy),
+                  c1 - c0 + 1, r1 - r0 + 1, lat.offsets)
+    hw = h.reshape(lat.my, lat.mx, 3)[2 * r0:2 * r1 + 1, 2 * c0:2 * c1 + 1].reshape(-1, 3).copy()
+    hw[:, 0] -= c
+    hw[:, 2] -= c
+    return win, hw
+
+
 def _clearance(prep: PreparedMap, path: np.ndarray) -> float:
-    """Exact clearance of a polyline: to the blocked cells and to the extra discs, minus the robot radius."""
-    c = prep.grid.polyline_clearance(path, prep.robot_radius)
+    """Exact clearance of a polyline: to the blocked cells (``plan.map_collision.polyline_clearance``, compiled;
+    the value of ``world.grid_geometry``) and to the extra discs, minus the robot radius."""
+    c = grid_polyline_clearance(prep.grid, path, prep.robot_radius)
     if len(prep.extra):
         c = min(c, polyline_clearance(path, inflate(prep.extra, prep.robot_radius)))
     return c
@@ -306,6 +409,11 @@ def _clearance(prep: PreparedMap, path: np.ndarray) -> float:
 
 def plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float = 0.0) -> PlanResult:
     """Plan start -> goal on a prepared map (module docstring); never raises on bad points."""
+    with single_threaded_blas():
+        return _plan_on_map(planner, prep, start, goal, goal_tolerance)
+
+
+def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float) -> PlanResult:
     t_start = time.perf_counter()
 
     def fail(reason, message, s, g, timings=None):
@@ -337,9 +445,12 @@ def plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float =
     try:
         t1 = time.perf_counter()
         timings = {"field": (t1 - t0) * 1e3}
-        s_node, t_node = _entry_node(prep, start, planner.guard_margin), _entry_node(prep, goal, planner.guard_margin)
+        # a point closer to a wall than the margin is usable (its clearance is > 0): its segments need half of it
+        margins = [min(planner.guard_margin, 0.5 * _clearance(prep, p[None])) for p in (start, goal)]
+        entry = _entry_nodes(prep, start, goal, margins)
         grid_path = None
-        if s_node is not None and t_node is not None:
+        if entry is not None:
+            s_node, t_node = entry
             dist, pred = shortest_path(lat, graph, t_node, s_node, lam)
             if math.isfinite(dist[s_node]):
                 chain = node_chain(pred, s_node, t_node)
@@ -356,13 +467,14 @@ def plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float =
         if planner.refine and planner.refine_iters > 0 and len(grid_path) > 2:
             points = max(planner.refine_points, min(MAP_REFINE_POINTS, len(grid_path) * planner.search_stride))
             discs = _penalty_discs(prep, grid_path, 2 * lat.max_edge)
-            cand = smooth(lat, h, grid_path, discs, planner.refine_iters, planner.search_stride, planner.guard_margin,
-                          points)
+            s_lat, s_h = _smoother_field(prep, h, grid_path, 2 * lat.max_edge)
+            cand = smooth(s_lat, s_h, grid_path, discs, planner.refine_iters, planner.search_stride,
+                          planner.guard_margin, points)
             if cand is not None:
                 c = _clearance(prep, cand)
                 xmin, xmax, ymin, ymax = m.bounds
                 inside = np.all((cand[:, 0] >= xmin) & (cand[:, 0] <= xmax) & (cand[:, 1] >= ymin) & (cand[:, 1] <= ymax))
-                if c > planner.guard_margin and inside:
+                if c > min(margins) and inside:
                     c_cost = exact(cand)
                     if c_cost < cost_grid:
                         path, cost, refined, clearance = cand, c_cost, True, c
