@@ -217,6 +217,23 @@ def _before_after(res, before) -> list[str]:
     return rows
 
 
+KEPT = ("## Real maps (issue 12)",)     # sections other scripts write into the page (python -m bench.maps)
+
+
+def _kept_sections(page: Path) -> list[str]:
+    """The KEPT sections of the page as it is (each up to the next level-2 heading), so that regenerating the
+    page keeps them."""
+    if not page.is_file():
+        return []
+    lines, out = page.read_text().splitlines(), []
+    for head in KEPT:
+        if head in lines:
+            a = lines.index(head)
+            b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+            out += lines[a:b] + ([""] if lines[b - 1:b] != [""] else [])
+    return out
+
+
 def write(res: dict, out: Path, before: dict | None = None, json_path: Path | None = None) -> None:
     out = Path(out)
     fig = out.parent / "figures" / "performance_scaling.png"
@@ -356,4 +373,5 @@ def write(res: dict, out: Path, before: dict | None = None, json_path: Path | No
     if has_fig:
         L += ["## Scaling plot", "", f"![time vs grid size and obstacle count]({fig.relative_to(out.parent).as_posix()})", ""]
     out.parent.mkdir(parents=True, exist_ok=True)
+    L += _kept_sections(out)
     out.write_text("\n".join(L) + "\n")

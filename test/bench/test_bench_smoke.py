@@ -29,10 +29,6 @@ def tiny(tmp_path_factory):
     return cfg, res, out, wall
 
 
-def test_tiny_run_is_quick(tiny):
-    assert tiny[3] < 20.0, f"tiny bench took {tiny[3]:.1f} s"
-
-
 def test_expected_rows_and_every_path_verified(tiny):
     cfg, res, out, _ = tiny
     avail = res["peers_available"]

@@ -7,7 +7,9 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[2] / "metric_planner_ros"
 
-# stage -> the stages it may import (its own included); "compile" is the leaf every kernel uses
+# stage -> the stages it may import (its own included); "compile" is the leaves every stage may use: compile.py
+# (numba) and blas.py (single-threaded BLAS scopes)
+LEAVES = ("compile", "blas")
 ALLOWED = {
     "compile": {"compile"},
     "world": {"world"},
@@ -25,7 +27,7 @@ def stage_of(path: Path) -> str:
         return "ros"
     if rel[0] == "core":
         if len(rel) == 2:
-            return "compile" if rel[1] == "compile.py" else "core"
+            return "compile" if rel[1][:-3] in LEAVES else "core"
         return rel[1]
     return "package"
 
@@ -57,6 +59,8 @@ def imported_stages(path: Path) -> set:
             elif parts[1] == "core":
                 if len(parts) == 2:
                     out.add("core")
+                elif parts[2] in LEAVES:
+                    out.add("compile")
                 elif parts[2] in ALLOWED:
                     out.add(parts[2])
                 else:

@@ -122,6 +122,8 @@ def test_cli_train_parses_overrides(tmp_path):
     model, meta = load_checkpoint(out)
     assert meta["seed"] == 3 and meta["recipe"] == "paper" and model.cfg.frame_heads is False
     assert meta["train_config"]["n_pos"] == 4
+    sidecar = json.loads(out.with_suffix(".json").read_text())
+    assert sidecar["sha256"] == meta["sha256"] and sidecar["seed"] == 3
 
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped weights")

@@ -20,6 +20,7 @@ import os
 import numpy as np
 import torch
 
+from ..blas import single_threaded_blas
 from .composer_kernel import SceneTables, compose_rows
 from .cost import path_cost
 from .expsym_kernel import lattice_metric, metric_length, path_samples
@@ -92,7 +93,10 @@ class MetricField:
     # ------------------------------------------------------------------ per scene
     def tables(self, obstacles, goal) -> SceneTables | None:
         """The scene's compiled Composer tables, or None on the torch path."""
-        return self._router(obstacles, goal) if self.compiled else None
+        if not self.compiled:
+            return None
+        with single_threaded_blas():    # the Router's small products: OpenBLAS threads only cost here
+            return self._router(obstacles, goal)
 
     def lattice(self, tables: SceneTables | None, obstacles, goal, points: np.ndarray, tiles) -> "LatticeField":
         """Bounded H (P,3), G = (gxx, gxy, gyy) at lattice points (P,2), float64, and a lower bound of G's

@@ -38,7 +38,7 @@ from ..world.grid_geometry import GridGeometry
 from ..world.occupancy import OccupancyMap
 from .collision import guarded_edges
 from .graph import edge_costs, update_edge_costs
-from .blas import single_threaded_blas
+from ..blas import single_threaded_blas
 from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_shape
 from .map_collision import graph_components, polyline_clearance as grid_polyline_clearance, raster_guarded_edges, \
     unsafe_cells

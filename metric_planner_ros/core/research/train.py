@@ -329,12 +329,15 @@ def plain(obj):
 
 
 def run(cfg: TrainConfig, out: str | Path, progress: bool | None = None) -> TrainResult:
-    """Train and write ``out`` (checkpoint) and ``out`` with suffix .csv (loss history)."""
+    """Train and write ``out`` (checkpoint), ``.csv`` (loss history) and ``.json`` (readable metadata)."""
     res = train(cfg, progress=progress)
     res.meta = plain(res.meta)
     out = Path(out)
     save_checkpoint(res.model, out, res.meta)
     write_history(res.history, out.with_suffix(".csv"))
+    from ..metric.checkpoint import load_checkpoint
+    meta = {k: v for k, v in load_checkpoint(out)[1].items() if k != "sha256_parts"}
+    out.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
     return res
 
 
@@ -377,7 +380,7 @@ def cmd_train(args) -> int:
     print(f"{cfg.recipe} seed {cfg.seed}: {res.meta['epochs']} epochs in {res.meta['wall_time_s']:.1f} s "
           f"(data {res.meta['data_time_s']:.1f} s, {res.meta['threads']} threads); final loss {f.get('loss'):.4g} "
           f"L+ {f.get('L_pos'):.4g} L- {f.get('L_neg'):.4g}")
-    print(f"wrote {out} and {out.with_suffix('.csv')}")
+    print(f"wrote {out}, {out.with_suffix('.csv')} and {out.with_suffix('.json')}")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""A scope in which the calling thread's BLAS runs on one thread (used by the map planner)."""
+"""A scope in which the calling thread's BLAS runs on one thread (the Router of metric.field and the map planner)."""
 from __future__ import annotations
 
 

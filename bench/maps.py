@@ -1,0 +1,715 @@
+"""``python -m bench.maps [--quick] [--out DIR]``: planning on real maps (issue 12), ours and peers, same run.
+
+Maps: Nav2's TurtleBot3 sandbox (``../shared/maps/tb3_sandbox.yaml``), generated maps of every kind
+(``core.research.maps``: rooms, corridors, warehouse, blobs) with several seeds, sizes (not square),
+resolutions and origins far from 0, and ``warehouse_large`` (1000 x 1700 cells at 3 cm). Robot radius 0.2 m.
+
+Per map, seeded random feasible queries between cell centres: start and goal in *safe* cells (exact distance
+from the centre to every blocked square > robot_radius: Nav2's inscribed-radius convention) that the length
+reference connects; a quarter of the starts and of the other goals are near walls (centre clearance < r + 2
+cells), every second goal is a long one (among the farthest fifth of the reachable cells). For every query:
+
+* ours, first plan: ``prepare_map`` + ``plan_map`` on a fresh planner cache (the first ``first`` queries of a
+  map, each with its own preparation), and later plans: ``plan_map`` on a prepared map (every query);
+* the length reference: the 16-neighbour grid optimum at map resolution (scipy csgraph Dijkstra on the safe
+  cells, 16-neighbour edges whose segments stay in safe cells);
+* the speed baseline: a bare scipy 8-neighbour Dijkstra on the same safe cells (CSR graph build + one
+  single-source search; the safe-cell mask, like a costmap, is given);
+* pyastar2d (8-connected A* on the same safe cells) and OMPL RRTConnect + simplify (a grid validity checker
+  with a margin for the motion-checking step, so its checked motions are collision-free);
+* every returned path is checked by ``bench.map_geometry.DenseChecker`` (independent of the planner's
+  collision code) against the blocked squares grown by the robot radius: a *false claim* is a path reported
+  successful that this check does not certify collision-free.
+
+Writes ``DIR/maps.json`` (every figure) and ``DIR/maps.md`` (the "Real maps (issue 12)" section);
+``--update-doc docs/PERFORMANCE.md`` puts that section into the page (``python -m bench`` keeps it there).
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import hashlib
+import json
+import math
+import os
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from . import machine
+from .map_geometry import OFFSETS_8, DenseChecker, _point_distance, centre_clearance, chain, grid_graph, \
+    reference_graph
+from .measure import median, p90
+
+REPO = Path(__file__).resolve().parents[1]
+SANDBOX = REPO.parent / "shared" / "maps" / "tb3_sandbox.yaml"
+ROBOT = 0.2
+SECTION = "## Real maps (issue 12)"
+NAV2 = "https://docs.nav2.org/configuration/packages/configuring-smac-planner.html"
+
+
+@dataclass
+class MapSpec:
+    """One map of the bench: a map_server YAML (``path``) or a generated map (kind, seed, size, origin)."""
+
+    name: str
+    kind: str
+    seed: int = 0
+    kw: dict = field(default_factory=dict)     # width, height, resolution for the generator
+    origin: tuple | None = None                # None: as generated (centred on 0) or as in the YAML
+    path: str | None = None
+    queries: int = 12
+    first: int = 3                             # first plans (each a fresh preparation) on the first queries
+
+    def build(self):
+        from metric_planner_ros.core.research import maps
+        from metric_planner_ros.core.world.occupancy import load_map
+        m = load_map(self.path) if self.path else maps.generate(self.kind, self.seed, **self.kw)
+        return m.with_(origin=(float(self.origin[0]), float(self.origin[1]), 0.0)) if self.origin else m
+
+
+def full_specs(queries: int = 12, first: int = 3) -> list[MapSpec]:
+    g = lambda kind, seed, w, h, res, origin=None: MapSpec(f"{kind} s{seed} {w}x{h}@{res:g}", kind, seed,
+                                                           {"width": w, "height": h, "resolution": res}, origin,
+                                                           queries=queries, first=first)
+    specs = []
+    if SANDBOX.is_file():
+        specs.append(MapSpec("tb3_sandbox 384x384@0.05", "tb3_sandbox", path=str(SANDBOX), queries=queries,
+                             first=first))
+    specs += [
+        g("rooms", 0, 400, 300, 0.05), g("rooms", 1, 257, 611, 0.05, (1523.7, -847.2)),
+        g("rooms", 2, 700, 450, 0.04, (-3000.15, 12.3)),
+        g("corridors", 0, 400, 400, 0.05), g("corridors", 1, 333, 517, 0.05, (250.0, 4000.5)),
+        g("corridors", 2, 600, 260, 0.04, (-812.4, -1999.9)),
+        g("warehouse", 0, 600, 400, 0.05), g("warehouse", 1, 380, 720, 0.05, (10000.0, -50.5)),
+        g("warehouse", 2, 900, 500, 0.03, (-123.45, 678.9)),
+        g("blobs", 0, 400, 400, 0.05), g("blobs", 1, 300, 500, 0.05, (-5000.0, 5000.0)),
+        g("blobs", 2, 650, 350, 0.04, (77.7, -8888.8)),
+        MapSpec("warehouse_large s0 1000x1700@0.03", "warehouse_large", 0, queries=queries, first=first),
+    ]
+    return specs
+
+
+def quick_specs() -> list[MapSpec]:
+    """The smoke test's run: one tiny generated map off the origin, 3 queries."""
+    return [MapSpec("rooms s0 96x64@0.05", "rooms", 0, {"width": 96, "height": 64, "resolution": 0.05},
+                    (512.3, -207.9), queries=3, first=1)]
+
+
+# ---------------------------------------------------------------------------- queries
+def make_queries(rng, safe, near, graph, n: int):
+    """n feasible queries (start cell, goal cell, reference length m, reference path nodes)."""
+    safe_idx, near_idx = np.flatnonzero(safe.ravel()), np.flatnonzero(near.ravel())
+    out = []
+    tries = 0
+    while len(out) < n and tries < 50 * n:
+        tries += 1
+        pool = near_idx if (len(near_idx) and rng.random() < 0.25) else safe_idx
+        s = int(pool[rng.integers(len(pool))])
+        dist, pred = dijkstra(graph, indices=s, return_predecessors=True)
+        reach = np.isfinite(dist)
+        reach[s] = False
+        cand = np.flatnonzero(reach)
+        if len(cand) == 0:
+            continue
+        if len(out) % 2 == 1:                                   # a long query: the farthest fifth
+            cand = cand[dist[cand] >= np.quantile(dist[cand], 0.8)]
+        elif rng.random() < 0.25 and near.ravel()[cand].any():
+            cand = cand[near.ravel()[cand]]
+        t = int(cand[rng.integers(len(cand))])
+        out.append((s, t, float(dist[t]), chain(pred, s, t)))
+    return out
+
+
+def cell_xy(m, flat: int) -> np.ndarray:
+    i, j = divmod(int(flat), m.width)
+    return np.array(m.map_to_world(j, i), dtype=float)
+
+
+# ---------------------------------------------------------------------------- peers
+def baseline(safe, res, s: int, t: int) -> dict:
+    """Bare scipy 8-neighbour Dijkstra: CSR graph build over the safe cells + one single-source search."""
+    c0, t0 = time.thread_time(), time.perf_counter()
+    g = grid_graph(safe, res, OFFSETS_8, through=False)
+    t1 = time.perf_counter()
+    dist = dijkstra(g, indices=s, return_predecessors=False)
+    t2, c2 = time.perf_counter(), time.thread_time()
+    return {"ms": (t2 - t0) * 1e3, "cpu_ms": (c2 - c0) * 1e3, "build_ms": (t1 - t0) * 1e3, "search_ms": (t2 - t1) * 1e3,
+            "length": float(dist[t]) if math.isfinite(dist[t]) else None}
+
+
+def run_pyastar(m, safe, s: int, t: int):
+    import pyastar2d
+    t0 = time.perf_counter()
+    weights = np.where(safe, np.float32(1.0), np.float32(np.inf)).astype(np.float32)
+    ij = pyastar2d.astar_path(weights, divmod(s, m.width), divmod(t, m.width), allow_diagonal=True)
+    ms = (time.perf_counter() - t0) * 1e3
+    if ij is None or not len(ij):
+        return np.zeros((0, 2)), ms, False
+    x, y = m.map_to_world(ij[:, 1], ij[:, 0])
+    return np.stack([x, y], -1), ms, True
+
+
+class OmplGrid:
+    """OMPL RRTConnect + simplify on the map's bounds with a plain-Python grid validity checker.
+
+    Motions are checked every ``step`` = half a cell (validity checking resolution step / the space's
+    extent: a fixed fraction such as 0.001 would be 5 cm on a 50 m map and let motions cut corners). A state
+    is valid when its exact distance to the blocked squares exceeds r + step/2, so every point of a checked
+    motion clears r. The check is a table lookup for the cells that are surely clear (centre clearance >
+    r + step/2 + half a cell diagonal) or surely not, the exact point distance otherwise."""
+
+    def __init__(self, m, cc, r: float):
+        self.m, self.r = m, r
+        res = m.resolution
+        self.step = res / 2
+        margin = self.step / 2
+        diag = res * math.sqrt(0.5)
+        self.ok = (cc > r + margin + diag).ravel().tobytes()
+        self.bad = (cc <= r + margin - diag).ravel().tobytes()
+        self.blocked = np.ascontiguousarray(m.blocked)
+        self.K = int(math.ceil((r + margin) / res)) + 2
+        self.limit = r + margin
+
+    def plan(self, start, goal, budget: float):
+        from .peers import _ompl
+        ob, og, _ = _ompl(1)
+        m, res = self.m, self.m.resolution
+        ox, oy = m.origin[:2]
+        W, H = m.width, m.height
+        ok, bad, blocked, K, limit = self.ok, self.bad, self.blocked, self.K, self.limit
+        pd = _point_distance
+
+        def valid(state) -> bool:
+            x, y = state[0], state[1]
+            j, i = int((x - ox) // res), int((y - oy) // res)
+            if i < 0 or j < 0 or i >= H or j >= W:
+                return False
+            k = i * W + j
+            if ok[k]:
+                return True
+            if bad[k]:
+                return False
+            return pd(blocked, res, ox, oy, x, y, K) > limit
+
+        t0 = time.perf_counter()
+        xmin, xmax, ymin, ymax = m.bounds
+        space = ob.RealVectorStateSpace(2)
+        b = ob.RealVectorBounds(2)
+        b.setLow(0, xmin)
+        b.setHigh(0, xmax)
+        b.setLow(1, ymin)
+        b.setHigh(1, ymax)
+        space.setBounds(b)
+        ss = og.SimpleSetup(space)
+        ss.setStateValidityChecker(valid)
+        si = ss.getSpaceInformation()
+        si.setStateValidityCheckingResolution(self.step / math.hypot(xmax - xmin, ymax - ymin))
+        st, gl = space.allocState(), space.allocState()
+        st[0], st[1] = float(start[0]), float(start[1])
+        gl[0], gl[1] = float(goal[0]), float(goal[1])
+        ss.setStartAndGoalStates(st, gl)
+        ss.setPlanner(og.RRTConnect(si))
+        path, solved = np.zeros((0, 2)), False
+        self.endpoints_valid = valid(st) and valid(gl)
+        if self.endpoints_valid:
+            ss.solve(budget)
+            solved = bool(ss.haveExactSolutionPath())
+        if solved:
+            ss.simplifySolution()
+            p = ss.getSolutionPath()
+            path = np.array([[p.getState(i)[0], p.getState(i)[1]] for i in range(p.getStateCount())])
+        return path, (time.perf_counter() - t0) * 1e3, solved
+
+
+# ---------------------------------------------------------------------------- one map
+def _plan_row(r, ms: float, check: dict) -> dict:
+    return {"ms": ms, "success": bool(r.success), "reason": r.reason, "length": float(r.length) if r.success else None,
+            "clearance_reported": float(r.clearance) if r.success and math.isfinite(r.clearance) else None,
+            "refined": bool(getattr(r, "refined", False)), "timings": {k: float(v) for k, v in r.timings.items()},
+            "check": check}
+
+
+def run_map(spec: MapSpec, planner, avail: dict, cfg, log) -> dict:
+    m = spec.build()
+    res, r = m.resolution, cfg.robot_radius
+    t0 = time.perf_counter()
+    cc = centre_clearance(m.blocked, res, r + 4 * res)
+    safe = cc > r
+    near = safe & (cc <= r + 2 * res)
+    ref = reference_graph(safe, res)
+    rng = np.random.default_rng(int(hashlib.sha256(f"{cfg.seed}:{spec.name}".encode()).hexdigest()[:8], 16))
+    queries = make_queries(rng, safe, near, ref, spec.queries)
+    checker = DenseChecker(m.blocked, res, m.origin[:2], r)
+    ompl = OmplGrid(m, cc, r) if "ompl" in cfg.peers and not avail["ompl"] else None
+    setup_s = time.perf_counter() - t0
+    out = {"name": spec.name, "kind": spec.kind, "seed": spec.seed, "width": m.width, "height": m.height,
+           "resolution": res, "origin": list(m.origin[:2]), "cells": m.width * m.height,
+           "blocked": int(m.blocked.sum()), "safe_cells": int(safe.sum()), "setup_s": setup_s, "first": [],
+           "queries": []}
+    # first plans: a fresh preparation each (planner cache cleared), on the first queries
+    prep = None
+    for k, (s, t, _, _) in enumerate(queries[:spec.first]):
+        planner.clear_cache()
+        prep = None
+        gc.collect()
+        a, b = cell_xy(m, s), cell_xy(m, t)
+        c1, t1 = time.thread_time(), time.perf_counter()
+        prep = planner.prepare_map(m, robot_radius=r)
+        t2 = time.perf_counter()
+        pr = planner.plan_map(prep, a, b)
+        t3, c3 = time.perf_counter(), time.thread_time()
+        out["first"].append({"query": k, "ms": (t3 - t1) * 1e3, "cpu_ms": (c3 - c1) * 1e3, "prepare_ms": (t2 - t1) * 1e3,
+                             "plan_ms": (t3 - t2) * 1e3, "prepare_timings": dict(prep.timings),
+                             "success": bool(pr.success)})
+    if prep is None:
+        prep = planner.prepare_map(m, robot_radius=r)
+    out["n_discs"], out["reusable"] = int(prep.n_discs), bool(prep.reusable)
+    out["lattice"] = [prep.lattice.nx, prep.lattice.ny]
+    for k, (s, t, ref_len, ref_nodes) in enumerate(queries):
+        a, b = cell_xy(m, s), cell_xy(m, t)
+        q = {"start": a.tolist(), "goal": b.tolist(), "start_cell": int(s), "goal_cell": int(t),
+             "euclid": float(np.hypot(*(b - a))), "ref_length": ref_len,
+             "start_clearance": float(cc.ravel()[s] - r), "goal_clearance": float(cc.ravel()[t] - r)}
+        ref_path = np.array([cell_xy(m, v) for v in ref_nodes])
+        q["ref_check"] = {k2: v for k2, v in checker.check(ref_path, a, b).items() if k2 in ("free", "clearance")}
+        c1, t1 = time.thread_time(), time.perf_counter()
+        pr = planner.plan_map(prep, a, b)
+        ms, cpu = (time.perf_counter() - t1) * 1e3, (time.thread_time() - c1) * 1e3
+        q["ours"] = _plan_row(pr, ms, checker.check(pr.path, a, b) if len(pr.path) >= 2 else checker.check([]))
+        q["ours"]["cpu_ms"] = cpu
+        q["baseline"] = baseline(safe, res, s, t)
+        if "pyastar2d" in cfg.peers and not avail["pyastar2d"]:
+            path, pms, solved = run_pyastar(m, safe, s, t)
+            q["pyastar2d"] = {"ms": pms, "success": solved, "check": checker.check(path, a, b)}
+        if ompl is not None:
+            path, oms, solved = ompl.plan(a, b, cfg.ompl_budget)
+            q["ompl"] = {"ms": oms, "success": solved, "endpoints_valid": ompl.endpoints_valid,
+                         "check": checker.check(path, a, b)}
+        out["queries"].append(q)
+    first_ms = [f["ms"] for f in out["first"]]
+    later = [q["ours"]["ms"] for q in out["queries"]]
+    ok = sum(q["ours"]["success"] for q in out["queries"])
+    log(f"  {spec.name}: {m.width}x{m.height} cells, {out['n_discs']} discs, {len(queries)} queries, ours {ok} ok; "
+        f"first plan {median(first_ms):.0f} ms, later {median(later):.1f} ms (median); "
+        f"baseline {median([q['baseline']['ms'] for q in out['queries']]):.0f} ms")
+    return out
+
+
+# ---------------------------------------------------------------------------- statistics
+def _ratio(a, b):
+    return a / b if a is not None and b and math.isfinite(a) and b > 0 else None
+
+
+def _stats(xs):
+    xs = [x for x in xs if x is not None and math.isfinite(x)]
+    return {"median": median(xs), "p90": p90(xs), "max": max(xs, default=math.nan), "min": min(xs, default=math.nan),
+            "n": len(xs)}
+
+
+def summarise(maps: list[dict]) -> dict:
+    """Per-method figures over the given maps' queries (ours, baseline, peers)."""
+    qs = [q for mp in maps for q in mp["queries"]]
+    base = {id(q): q["baseline"]["ms"] for q in qs}
+    out = {"maps": len(maps), "queries": len(qs), "cells": sum(mp["cells"] for mp in maps)}
+    ours = [q["ours"] for q in qs]
+    claims = [o for o in ours if o["success"]]
+    out["ours"] = {
+        "success": len(claims), "free": sum(o["check"]["free"] for o in claims),
+        "false_claims": sum(not o["check"]["free"] for o in claims),
+        "reasons": {rsn: sum(o["reason"] == rsn for o in ours if not o["success"])
+                    for rsn in sorted({o["reason"] for o in ours if not o["success"]})},
+        "length_ratio": _stats([_ratio(o["length"], q["ref_length"]) for q, o in zip(qs, ours) if o["success"]]),
+        "clearance": _stats([o["check"]["clearance"] for o in claims]),
+        "later_ms": _stats([o["ms"] for o in ours]),
+        "later_over_baseline": _stats([_ratio(q["ours"]["ms"], base[id(q)]) for q in qs]),
+        "later_over_baseline_cpu": _stats([_ratio(q["ours"].get("cpu_ms"), q["baseline"].get("cpu_ms")) for q in qs]),
+        "stages": {k: _stats([o["timings"].get(k) for o in ours]) for k in ("field", "search", "refine", "verify")},
+    }
+    firsts = [(mp, f) for mp in maps for f in mp["first"]]
+    out["ours"]["first_ms"] = _stats([f["ms"] for _, f in firsts])
+    out["ours"]["prepare_ms"] = _stats([f["prepare_ms"] for _, f in firsts])
+    out["ours"]["first_over_baseline"] = _stats([_ratio(f["ms"], mp["queries"][f["query"]]["baseline"]["ms"])
+                                                 for mp, f in firsts])
+    out["ours"]["first_over_baseline_cpu"] = _stats([_ratio(f.get("cpu_ms"),
+                                                            mp["queries"][f["query"]]["baseline"].get("cpu_ms"))
+                                                     for mp, f in firsts])
+    out["ours"]["prepare_stages"] = {k: _stats([f["prepare_timings"].get(k) for _, f in firsts])
+                                     for k in ("decompose", "guard", "field", "graph")}
+    out["baseline"] = {"ms": _stats([q["baseline"]["ms"] for q in qs]),
+                       "build_ms": _stats([q["baseline"]["build_ms"] for q in qs]),
+                       "search_ms": _stats([q["baseline"]["search_ms"] for q in qs]),
+                       "length_ratio": _stats([_ratio(q["baseline"]["length"], q["ref_length"]) for q in qs])}
+    for peer in ("pyastar2d", "ompl"):
+        rows = [(q, q[peer]) for q in qs if peer in q]
+        if not rows:
+            continue
+        solved = [(q, p) for q, p in rows if p["success"]]
+        out[peer] = {"runs": len(rows), "success": len(solved), "free": sum(p["check"]["free"] for _, p in solved),
+                     "false_claims": sum(not p["check"]["free"] for _, p in solved),
+                     "length_ratio": _stats([_ratio(p["check"]["length"], q["ref_length"]) for q, p in solved]),
+                     "clearance": _stats([p["check"]["clearance"] for _, p in solved]),
+                     "ms": _stats([p["ms"] for _, p in rows]),
+                     "endpoint_rejected": sum(not p.get("endpoints_valid", True) for _, p in rows),
+                     "over_baseline": _stats([_ratio(p["ms"], q["baseline"]["ms"]) for q, p in rows])}
+    out["ref_paths_free"] = sum(q["ref_check"]["free"] for q in qs)
+    return out
+
+
+KIND_ORDER = ("tb3_sandbox", "rooms", "corridors", "warehouse", "blobs", "warehouse_large")
+
+
+def summaries(maps: list[dict]) -> dict:
+    kinds = [k for k in KIND_ORDER if any(mp["kind"] == k for mp in maps)]
+    kinds += sorted({mp["kind"] for mp in maps} - set(kinds))
+    out = {k: summarise([mp for mp in maps if mp["kind"] == k]) for k in kinds}
+    out["all"] = summarise(maps)
+    return out
+
+
+def _met(st: dict, limit: float) -> bool | str:
+    """A per-query ratio target: met when even the p90 is within it; 'median only' when just the median is."""
+    return True if st["p90"] <= limit else "median only" if st["median"] <= limit else False
+
+
+def targets(summ: dict) -> list[tuple[str, str, bool | str | None]]:
+    a = summ["all"]["ours"]
+    rows = []
+    n = summ["all"]["queries"]
+    rows.append(("every feasible query answered with a collision-free path (all maps)",
+                 f"{a['free']}/{n} answered and certified collision-free; failures: "
+                 + (", ".join(f"{k} {v}" for k, v in a["reasons"].items()) or "none"), a["free"] == n))
+    rows.append(("0 false claims (dense independent check)", f"{a['false_claims']} of {a['success']} successes",
+                 a["false_claims"] == 0))
+    L = a["length_ratio"]
+    rows.append(("length: median <= 1.05x the 16-neighbour grid optimum", f"{L['median']:.4f}", L["median"] <= 1.05))
+    rows.append(("length: p90 <= 1.15x", f"{L['p90']:.4f} (max {L['max']:.4f})", L["p90"] <= 1.15))
+    lb, fb = a["later_over_baseline"], a["first_over_baseline"]
+    rows.append(("later plans <= 1x the bare scipy 8-neighbour Dijkstra (per query, same run)",
+                 f"median {lb['median']:.3f}x, p90 {lb['p90']:.3f}x, max {lb['max']:.3f}x", _met(lb, 1.0)))
+    rows.append(("first plan (prepare + plan) <= 3x that baseline",
+                 f"median {fb['median']:.2f}x, p90 {fb['p90']:.2f}x, max {fb['max']:.2f}x; over 3x on "
+                 + (", ".join(f"{k} (median {v['ours']['first_over_baseline']['median']:.2f}x)" for k, v in summ.items()
+                              if k != "all" and v["ours"]["first_over_baseline"]["median"] > 3.0) or "no kind"),
+                 _met(fb, 3.0)))
+    big = summ.get("warehouse_large")
+    if big:
+        o = big["ours"]
+        rows.append(("1000x1700 map: first plan <= 1.5 s", f"median {o['first_ms']['median']:.0f} ms, "
+                     f"max {o['first_ms']['max']:.0f} ms (n={o['first_ms']['n']})", o["first_ms"]["median"] <= 1500))
+        rows.append(("1000x1700 map: later plans <= 300 ms", f"median {o['later_ms']['median']:.0f} ms, p90 "
+                     f"{o['later_ms']['p90']:.0f} ms, max {o['later_ms']['max']:.0f} ms", o["later_ms"]["median"] <= 300))
+    return rows
+
+
+# ---------------------------------------------------------------------------- report
+def _f(x, d=2):
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{d}f}"
+
+
+def render(res: dict) -> str:
+    meta, summ = res["meta"], res["summary"]
+    L = [SECTION, "",
+         f"Generated by `{res['command']}` on {meta['date']}, commit `{meta['commit']}`, in {res['wall_s']:.0f} s "
+         f"(load average at start {meta['load_average_at_start']}, at end {res.get('load_average_at_end')}; "
+         "another job shared the 2 cores, so absolute times are noisy: every ratio pairs figures of the same query "
+         f"in this run). Raw figures: `{res.get('json', 'maps.json')}`.", "",
+         f"- model: {res['planner']['weights']} ({res['planner']['config']}; sha256 {res['planner']['sha256'][:12]}); "
+         f"goal-free obstacle field reused across queries: {res['planner']['reusable']}",
+         f"- planner options: {res['planner']['options']}; robot radius {res['robot_radius']} m",
+         f"- maps: {len(res['maps'])}; queries per map {sorted({len(mp['queries']) for mp in res['maps']})}; "
+         f"first plans per map {sorted({len(mp['first']) for mp in res['maps']})}; seed {res['seed']}",
+         "- peers: " + ", ".join(f"{k}: {'yes' if not v else 'NO (' + v + ')'}" for k, v in res["avail"].items())
+         + f"; OMPL budget {res['ompl_budget']} s per query", ""]
+    for note in res.get("skipped", []):
+        L.append(f"- skipped: {note}")
+    L += ["How: start and goal are centres of safe cells (exact distance to every blocked square > robot radius, "
+          "Nav2's inscribed-radius convention) that the reference connects; a quarter near walls, every other goal "
+          "among the farthest fifth of the reachable cells. *Length ratio*: path length / the 16-neighbour grid "
+          "optimum at map resolution (scipy Dijkstra on the safe cells, 16-neighbour edges whose segments stay in "
+          "safe cells). *Baseline*: a bare scipy 8-neighbour Dijkstra on the same safe cells, CSR graph build + one "
+          "single-source search, timed for every query. *First plan*: `prepare_map` + `plan_map` on a fresh "
+          "planner cache; *later plan*: `plan_map` on the prepared map. *Clearance*: distance to the nearest blocked "
+          "square minus the robot radius, from the bench's own dense check (`bench/map_geometry.py`: every 1 mm, "
+          "exact point-to-square distances, certified by the 1-Lipschitz bound), which also decides *false claims* "
+          "(a success it does not certify).", ""]
+    L += ["### Targets", "", "| target | measured | met |", "|---|---|:-:|"]
+    for name, val, ok in targets(summ):
+        L.append(f"| {name} | {val} | {ok if isinstance(ok, str) else 'yes' if ok else 'no'} |")
+    L += ["", "### Ours, per map kind", "",
+          "| kind | maps | queries | success | false claims | length ratio median / p90 / max | clearance median / "
+          "min (m) | first plan ms median / p90 | later plan ms median / p90 | first / baseline median / p90 | "
+          "later / baseline median / p90 |", "|---|--:|--:|--:|--:|---|---|---|---|---|---|"]
+    for kind, s in summ.items():
+        o = s["ours"]
+        L.append(f"| {kind} | {s['maps']} | {s['queries']} | {o['free']}/{s['queries']} | {o['false_claims']} | "
+                 f"{_f(o['length_ratio']['median'], 4)} / {_f(o['length_ratio']['p90'], 4)} / "
+                 f"{_f(o['length_ratio']['max'], 4)} | {_f(o['clearance']['median'], 3)} / "
+                 f"{_f(o['clearance']['min'], 4)} | {_f(o['first_ms']['median'], 0)} / {_f(o['first_ms']['p90'], 0)} | "
+                 f"{_f(o['later_ms']['median'], 1)} / {_f(o['later_ms']['p90'], 1)} | "
+                 f"{_f(o['first_over_baseline']['median'])} / {_f(o['first_over_baseline']['p90'])} | "
+                 f"{_f(o['later_over_baseline']['median'], 3)} / {_f(o['later_over_baseline']['p90'], 3)} |")
+    a = summ["all"]
+    L += ["", f"The same ratios in CPU time of the planning thread (`time.thread_time`, less sensitive to the other "
+          f"job): first / baseline median {_f(a['ours']['first_over_baseline_cpu']['median'])}, p90 "
+          f"{_f(a['ours']['first_over_baseline_cpu']['p90'])}; later / baseline median "
+          f"{_f(a['ours']['later_over_baseline_cpu']['median'], 3)}, p90 {_f(a['ours']['later_over_baseline_cpu']['p90'], 3)}. "
+          f"The reference paths themselves (cell centre to cell centre) are certified collision-free by the dense check "
+          f"in {a['ref_paths_free']} of {a['queries']} queries (a segment between two safe centres may graze a "
+          "corner; the reference is a length, not a path anyone returns)."]
+    fails = {k: s["ours"]["reasons"] for k, s in summ.items() if s["ours"]["reasons"] and k != "all"}
+    if fails:
+        L += ["", "Failures: " + "; ".join(f"{k}: " + ", ".join(f"{r} {n}" for r, n in v.items())
+                                           for k, v in fails.items())]
+    L += ["", "### Peers on the same queries", "",
+          "| kind | method | solved | certified collision-free | claimed but not certified | length ratio median / "
+          "p90 / max | clearance min (m) | ms median / p90 | / baseline median / p90 |",
+          "|---|---|--:|--:|--:|---|--:|---|---|"]
+    for kind, s in summ.items():
+        b = s["baseline"]
+        L.append(f"| {kind} | scipy 8-neighbour Dijkstra (baseline) | – | – | – | {_f(b['length_ratio']['median'], 4)}"
+                 f" / {_f(b['length_ratio']['p90'], 4)} / {_f(b['length_ratio']['max'], 4)} | – | "
+                 f"{_f(b['ms']['median'], 1)} / {_f(b['ms']['p90'], 1)} (build {_f(b['build_ms']['median'], 1)}, "
+                 f"search {_f(b['search_ms']['median'], 1)}) | 1 |")
+        for peer, label in (("pyastar2d", "pyastar2d (8-connected A*)"), ("ompl", "OMPL RRTConnect + simplify")):
+            if peer not in s:
+                continue
+            p = s[peer]
+            L.append(f"| {kind} | {label} | {p['success']}/{p['runs']} | {p['free']} | {p['false_claims']} | "
+                     f"{_f(p['length_ratio']['median'], 4)} / {_f(p['length_ratio']['p90'], 4)} / "
+                     f"{_f(p['length_ratio']['max'], 4)} | {_f(p['clearance']['min'], 4)} | {_f(p['ms']['median'], 1)}"
+                     f" / {_f(p['ms']['p90'], 1)} | {_f(p['over_baseline']['median'], 3)} / "
+                     f"{_f(p['over_baseline']['p90'], 3)} |")
+    if "ompl" in summ["all"]:
+        o = summ["all"]["ompl"]
+        rest = o["runs"] - o["success"] - o["endpoint_rejected"]
+        L += ["", f"OMPL: {o['runs'] - o['success']} of {o['runs']} queries unsolved: {o['endpoint_rejected']} with a "
+              "start or goal closer to a wall than its checker's margin (half the motion-checking step, a quarter "
+              f"cell), {rest} out of the {res['ompl_budget']:g} s budget."]
+    big = [mp for mp in res["maps"] if mp["kind"] == "warehouse_large"]
+    if big:
+        s = summ["warehouse_large"]
+        o = s["ours"]
+        mp = big[0]
+        L += ["", f"### The 1000×1700-cell map ({mp['name']}, {mp['n_discs']} discs, graph "
+              f"{mp['lattice'][0]}×{mp['lattice'][1]} nodes)", "",
+              "| figure | median | p90 | max |", "|---|--:|--:|--:|"]
+        rows = [("first plan (prepare + plan), ms", o["first_ms"]), ("… of it prepare_map, ms", o["prepare_ms"])]
+        rows += [(f"… prepare: {k}, ms", v) for k, v in o["prepare_stages"].items()]
+        rows += [("later plan, ms", o["later_ms"])] + [(f"… later: {k}, ms", v) for k, v in o["stages"].items()]
+        rows += [("baseline (8-neighbour Dijkstra: build + search), ms", s["baseline"]["ms"]),
+                 ("first plan / baseline", o["first_over_baseline"]), ("later plan / baseline", o["later_over_baseline"]),
+                 ("length ratio", o["length_ratio"]), ("clearance, m", o["clearance"])]
+        for k in ("pyastar2d", "ompl"):
+            if k in s:
+                rows.append((f"{k}, ms", s[k]["ms"]))
+        for name, st in rows:
+            d = 4 if "clearance" in name else 3 if "ratio" in name or "/" in name else 1
+            L.append(f"| {name} | {_f(st['median'], d)} | {_f(st['p90'], d)} | {_f(st['max'], d)} |")
+        L += ["", "Queries on this map (euclidean distance m, reference length m, ours: later ms, length ratio; "
+              "baseline ms): " + "; ".join(
+                  f"{q['euclid']:.1f}/{q['ref_length']:.1f} m: {q['ours']['ms']:.0f} ms, "
+                  f"{_f(_ratio(q['ours']['length'], q['ref_length']), 3)}, {q['baseline']['ms']:.0f} ms"
+                  for q in mp["queries"])]
+    if res.get("before"):
+        b = res["before"]
+        L += ["", "### Before and after the map-planning changes", "",
+              f"Before: `{b['command']}` on {b['meta']['date']} (load average at start "
+              f"{b['meta']['load_average_at_start']}), {b.get('note', '')}. Each run's ratios pair figures of that "
+              "run; absolute times move with the machine's load.", ""] + before_after(res, b)
+    L += ["", f"For scale, Nav2's published figures (other hardware, not measured here; {NAV2}): on a large map a "
+          "roughly 75 m path takes NavFn about 146 ms and Smac 2D A* about 243 ms.", ""]
+    return "\n".join(L)
+
+
+def before_after(res: dict, before: dict) -> list[str]:
+    """Rows comparing the headline figures of this run with an earlier run of this script (``--before``)."""
+    A, B = res["summary"], before["summary"]
+    rows = []
+
+    def get(summ, *keys):
+        v = summ
+        for k in keys:
+            v = v.get(k) if isinstance(v, dict) else None
+        return v
+
+    def row(name, keys, d=4, kinds=("all",)):
+        for kind in kinds:
+            b, a = get(B, kind, *keys), get(A, kind, *keys)
+            if a is None and b is None:
+                continue
+            label = name if kind == "all" else f"{kind}: {name}"
+            rows.append(f"| {label} | {_f(b, d)} | {_f(a, d)} |")
+
+    qa, qb = A["all"]["queries"], B["all"]["queries"]
+    rows.append(f"| answered and certified collision-free | {B['all']['ours']['free']}/{qb} | "
+                f"{A['all']['ours']['free']}/{qa} |")
+    rows.append(f"| false claims | {B['all']['ours']['false_claims']} | {A['all']['ours']['false_claims']} |")
+    for stat in ("median", "p90", "max"):
+        row(f"length ratio {stat}", ("ours", "length_ratio", stat))
+    row("clearance median, m", ("ours", "clearance", "median"), 3)
+    row("first plan median, ms", ("ours", "first_ms", "median"), 0)
+    row("later plan median, ms", ("ours", "later_ms", "median"), 1)
+    row("baseline (8-neighbour Dijkstra) median, ms (load check)", ("baseline", "ms", "median"), 1)
+    for stat in ("median", "p90"):
+        row(f"first plan / baseline {stat}", ("ours", "first_over_baseline", stat), 2)
+    for stat in ("median", "p90"):
+        row(f"later plan / baseline {stat}", ("ours", "later_over_baseline", stat), 3)
+    big = ("warehouse_large",)
+    row("first plan median, ms", ("ours", "first_ms", "median"), 0, big)
+    for k in ("decompose", "guard", "field", "graph"):
+        row(f"prepare: {k} median, ms", ("ours", "prepare_stages", k, "median"), 0, big)
+    row("later plan median, ms", ("ours", "later_ms", "median"), 1, big)
+    row("later plan p90, ms", ("ours", "later_ms", "p90"), 1, big)
+    for k in ("search", "refine", "verify"):
+        row(f"later: {k} median, ms", ("ours", "stages", k, "median"), 1, big)
+    row("baseline median, ms", ("baseline", "ms", "median"), 0, big)
+    discs = lambda r: next((mp["n_discs"] for mp in r["maps"] if mp["kind"] == "warehouse_large"), None)
+    rows.append(f"| warehouse_large: discs | {discs(before)} | {discs(res)} |")
+    return ["| figure | before | after |", "|---|--:|--:|"] + rows
+
+
+def update_doc(doc: Path, section: str) -> None:
+    """Replace (or append) the SECTION heading's section in ``doc`` (up to the next level-2 heading)."""
+    text = doc.read_text() if doc.is_file() else ""
+    lines = text.splitlines()
+    try:
+        a = lines.index(SECTION)
+        b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        lines[a:b] = section.rstrip().splitlines() + ([""] if b < len(lines) else [])
+        new = "\n".join(lines) + "\n"
+    except ValueError:
+        new = text.rstrip() + "\n\n" + section.rstrip() + "\n"
+    doc.write_text(new)
+
+
+# ---------------------------------------------------------------------------- run
+@dataclass
+class Config:
+    quick: bool = False
+    out: str = str(REPO / "docs" / "results")
+    checkpoint: str | None = None
+    seed: int = 0
+    queries: int = 12
+    first: int = 3
+    robot_radius: float = ROBOT
+    peers: tuple = ("pyastar2d", "ompl")
+    ompl_budget: float = 10.0
+    only: str | None = None                   # substring of map names to run
+    max_cells_goal_dependent: int = 400_000   # a model whose field sees the goal recomputes it per query
+
+
+def _warm_up(planner, r):
+    """Compile (or load) every kernel a map plan and the bench's checks use, on a tiny map."""
+    from metric_planner_ros.core.research import maps
+    m = maps.generate("rooms", 0, width=40, height=32, resolution=0.05)
+    prep = planner.prepare_map(m, robot_radius=r * 0.25)
+    free = np.argwhere(~prep.unsafe)
+    a = np.array(m.map_to_world(free[0][1], free[0][0]))
+    b = np.array(m.map_to_world(free[-1][1], free[-1][0]))
+    planner.plan_map(prep, a, b)
+    DenseChecker(m.blocked, m.resolution, m.origin[:2], r).check(np.stack([a, b]))
+    centre_clearance(m.blocked, m.resolution, 0.3)
+    return prep.reusable
+
+
+def run(cfg: Config, log=print) -> dict:
+    from metric_planner_ros.core import MetricPlanner
+    from .peers import available
+    t_start = time.perf_counter()
+    avail = {k: v for k, v in available().items() if k in cfg.peers}
+    planner = MetricPlanner.load(cfg.checkpoint)
+    reusable = _warm_up(planner, cfg.robot_radius)
+    src = Path(planner.meta.get("source", "") or "")
+    sha = hashlib.sha256(src.read_bytes()).hexdigest() if src.is_file() else "?"
+    c = planner.model.cfg
+    res = {"meta": machine.info(), "seed": cfg.seed, "robot_radius": cfg.robot_radius, "ompl_budget": cfg.ompl_budget,
+           "avail": avail, "config": asdict(cfg), "skipped": [],
+           "planner": {"weights": str(src) if src.name else "untrained", "sha256": sha, "reusable": bool(reusable),
+                       "config": f"features={c.features}, goal={c.goal}, amplitude={c.amplitude}, h_max={c.h_max}",
+                       "options": ", ".join(f"{k}={getattr(planner, k)}" for k in
+                                            ("neighbourhood", "search_stride", "guard_margin", "refine_iters",
+                                             "refine_points", "cost_step"))},
+           "maps": []}
+    specs = quick_specs() if cfg.quick else full_specs(cfg.queries, cfg.first)
+    if cfg.only:
+        specs = [s for s in specs if cfg.only in s.name]
+    for i, spec in enumerate(specs):
+        log(f"[{i + 1}/{len(specs)}] {spec.name} ...")
+        if not reusable:
+            m = spec.build()
+            if m.width * m.height > cfg.max_cells_goal_dependent:
+                note = (f"{spec.name}: the model's obstacle terms see the goal (not goal-free), so every query "
+                        f"recomputes the field on {m.width * m.height} cells; over max_cells_goal_dependent")
+                res["skipped"].append(note)
+                log("  skipped: " + note)
+                continue
+        res["maps"].append(run_map(spec, planner, avail, cfg, log))
+    res["summary"] = summaries(res["maps"])
+    res["wall_s"] = time.perf_counter() - t_start
+    res["load_average_at_end"] = [round(x, 2) for x in os.getloadavg()]
+    return res
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.maps", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one tiny map, 3 queries (the smoke test's run)")
+    ap.add_argument("--out", default=Config.out, help="directory for maps.json and maps.md (default docs/results)")
+    ap.add_argument("--checkpoint", default=None, help="weights (default: the shipped ones)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--queries", type=int, default=Config.queries, help="queries per map (full run)")
+    ap.add_argument("--first", type=int, default=Config.first, help="first plans per map (full run)")
+    ap.add_argument("--ompl-budget", type=float, default=None, help="OMPL solve time per query, s (10; quick 2)")
+    ap.add_argument("--no-peers", action="store_true", help="skip pyastar2d and OMPL")
+    ap.add_argument("--only", default=None, help="run only maps whose name contains this")
+    ap.add_argument("--update-doc", default=None, help="put the section into this Markdown file (docs/PERFORMANCE.md)")
+    ap.add_argument("--before", default=None, help="maps.json of an earlier run: a before/after table")
+    args = ap.parse_args(argv)
+    cfg = Config(quick=args.quick, out=args.out, checkpoint=args.checkpoint, seed=args.seed, queries=args.queries,
+                 first=args.first, peers=() if args.no_peers else Config.peers, only=args.only,
+                 ompl_budget=args.ompl_budget if args.ompl_budget is not None else (2.0 if args.quick else 10.0))
+    res = run(cfg, log=lambda s: print(s, file=sys.stderr, flush=True))
+    if args.before:
+        b = json.loads(Path(args.before).read_text())
+        res["before"] = {k: b.get(k) for k in ("command", "meta", "summary", "note")}
+        res["before"]["maps"] = [{"kind": mp["kind"], "n_discs": mp["n_discs"]} for mp in b["maps"]]
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res["command"] = "python -m bench.maps " + " ".join(shlex.quote(a) for a in (argv if argv is not None
+                                                                                 else sys.argv[1:]))
+    res["command"] = res["command"].strip()
+    jpath = out / "maps.json"
+    try:
+        res["json"] = jpath.resolve().relative_to(REPO).as_posix()
+    except ValueError:
+        res["json"] = str(jpath)
+    jpath.write_text(json.dumps(_jsonable(res), indent=1))
+    md = render(res)
+    (out / "maps.md").write_text(md)
+    if args.update_doc:
+        update_doc(Path(args.update_doc), md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
