@@ -25,6 +25,10 @@
     guard: true
     # Obstacles are inflated by this radius (m) for planning and checking (0..5).
     robot_radius: 0.0
+    # Temporal consistency of the node's own plans (plan topic): keep the previous plan's side of every
+    # obstacle unless the cheapest other class is cheaper by this fraction; 0 = always the cheapest (a naive
+    # replanner). [0, 1). ~/make_plan queries are planned plainly.
+    switch_margin: 0.05
     # Model checkpoint; empty = the weights shipped in metric_planner_ros/weights/.
     checkpoint: ""
     # One metric_field ellipse every field_stride lattice nodes (1..100).

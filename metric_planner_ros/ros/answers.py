@@ -7,8 +7,16 @@ then is only logged.
 
 Every diagnostics status carries, besides the plan's own values: ``scene_revision``,
 ``obstacles``, ``time_limit_ms``, ``time_limit_exceeded``, ``estimated_ms`` (when estimated),
-``skipped_revisions`` (inputs superseded since the previous plan, see stream.py) and
-``latency_ms`` (from the newest input's stamp to the publication).
+``skipped_revisions`` (inputs superseded since the previous plan, see stream.py), ``latency_ms`` (from the
+newest input's stamp to the publication) and ``input_stamp`` (that stamp, ns); an answer published on ``plan``
+also ``plan_stamp`` (the ``header.stamp`` of that Path, ns: it pairs the two messages); a plan of a stream input also
+``input_seq`` (the number of its newest input among the inputs the node accepted) and ``inputs_accepted`` (how
+many the node had accepted when the plan started: a plan on the newest state has ``input_seq ==
+inputs_accepted``); ``homotopy`` and ``field_update`` (replanning.py).
+
+The node's own plans of stream inputs publish ``diagnostics`` and ``plan`` first and the ``metric_field``
+afterwards, once no newer input is pending (``_publish_field_when_idle``): a field superseded before it was
+drawn is never built, and building one never delays the plan it belongs to.
 """
 from __future__ import annotations
 
@@ -36,14 +44,15 @@ class AnswersMixin:
         return Scene(name='ros', bounds=tuple(b), start=np.array(centre), goal=np.array(centre),
                      obstacles=conv.discs_array(discs))
 
-    def _plan(self, discs, start, goal, tolerance: float = 0.0, occupancy=None):
-        """Plan on ``discs`` (and on the map ``occupancy``, an OccupancyMap, when given); never raises."""
+    def _plan(self, discs, start, goal, tolerance: float = 0.0, occupancy=None, consistent: bool = False):
+        """Plan on ``discs`` (and on the map ``occupancy``, an OccupancyMap, when given); never raises.
+
+        ``consistent``: the node's own plan (kept in its homotopy class, replanning.py); else a one-off query."""
         t0 = time.perf_counter()
         start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         try:
             if occupancy is None:
-                result = self._planner.plan(self._base_scene(discs), start=start, goal=goal,
-                                            goal_tolerance=float(tolerance))
+                result = self._plan_scene(self._base_scene(discs), start, goal, float(tolerance), consistent)
             else:
                 result = self._plan_on_map(occupancy, discs, start, goal, float(tolerance))
         except ValueError as e:   # includes SceneError; on a map, a lattice over the planner's size limit
@@ -58,6 +67,7 @@ class AnswersMixin:
             timings['wall'] = (time.perf_counter() - t0) * 1e3     # as the node saw it (diagnostics: time_wall_ms)
         else:
             timings = {}
+        result.extra_diagnostics = self._replanning_report(result, consistent, occupancy is not None)
         cfg = self._cfg
         if occupancy is None:     # the time model is the grid planner's
             self._budget.observe(timings, conv.discs_array(discs), result.goal, cfg,
@@ -65,7 +75,7 @@ class AnswersMixin:
         return result
 
     def _report(self, result, source: str, estimate: float | None = None, stamp_ns: int | None = None,
-                skipped: int = 0) -> None:
+                skipped: int = 0, seq: tuple | None = None, plan_stamp=None) -> None:
         """Log the result and publish its diagnostics (latency measured now, just before the plan goes out)."""
         line = conv.plan_summary(result, source, revision=self._revision)
         timings = getattr(result, 'timings', None) or {}
@@ -85,8 +95,15 @@ class AnswersMixin:
         extra = {'scene_revision': self._revision, 'obstacles': len(self._discs),
                  'time_limit_ms': limit_ms, 'time_limit_exceeded': over, 'skipped_revisions': int(skipped),
                  'latency_ms': max(0.0, (now.nanoseconds - (now.nanoseconds if stamp_ns is None else stamp_ns)) / 1e6)}
+        if stamp_ns is not None:
+            extra['input_stamp'] = int(stamp_ns)
+        if seq is not None:
+            extra['input_seq'], extra['inputs_accepted'] = seq
+        if plan_stamp is not None:
+            extra['plan_stamp'] = int(plan_stamp.sec) * 1_000_000_000 + int(plan_stamp.nanosec)
         if estimate is not None:
             extra['estimated_ms'] = 1e3 * estimate
+        extra.update(getattr(result, 'extra_diagnostics', None) or {})
         extra.update(self._map_report())
         self._diag_pub.publish(conv.plan_result_to_diagnostics(result, now.to_msg(), source=source, extra=extra))
 
@@ -94,16 +111,27 @@ class AnswersMixin:
         path = result.path if result.success else np.zeros((0, 2))
         return conv.path_to_msg(path, self._cfg['global_frame'], self.get_clock().now().to_msg())
 
-    def _answer(self, result, source: str, estimate=None, stamp_ns=None, skipped: int = 0, field: bool = True):
-        """Publish one answer: diagnostics, then the plan (and, with ``field``, the metric field).
+    def _answer(self, result, source: str, estimate=None, stamp_ns=None, skipped: int = 0, field: bool = True,
+                seq: tuple | None = None):
+        """Publish one answer: diagnostics, then the plan (and, with ``field``, the metric field; ``'idle'``: once
+        no newer input is pending, see _publish_field_when_idle).
 
         Not active: nothing at all (not even the log line; a refusal has logged its warning already)."""
         if not self._active:
             return
         msg = self._plan_msg(result)
-        self._report(result, source, estimate, stamp_ns, skipped)
+        self._report(result, source, estimate, stamp_ns, skipped, seq, plan_stamp=msg.header.stamp)
         self._plan_pub.publish(msg)
-        if field:
+        if field == 'idle':
+            self._field_due = True
+        elif field:
+            self._field_due = False
+            self._publish_field()
+
+    def _publish_field_when_idle(self) -> None:
+        """The worker found no pending input: publish the field of the newest committed scene, if it is due."""
+        if self._field_due and self._active:
+            self._field_due = False
             self._publish_field()
 
     def _publish_field(self) -> None:
@@ -136,7 +164,7 @@ class AnswersMixin:
     def _replan_and_publish(self, source: str, stamp_ns=None, skipped: int = 0) -> None:
         """Plan the committed state and publish the answer."""
         estimate = self._estimate(self._discs, self._cfg, goal=self._goal, field=True, occupancy=self._map)
-        result = self._plan(self._discs, self._start, self._goal, occupancy=self._map)
+        result = self._plan(self._discs, self._start, self._goal, occupancy=self._map, consistent=True)
         self._answer(result, source, estimate, stamp_ns, skipped)
 
     def _reject(self, source: str, reason: str, message: str, start=None, goal=None, stamp_ns=None,

@@ -48,6 +48,7 @@ from metric_planner_ros.ros.limits import (LIMIT_EXCEEDED, MARKER_ARRAY_OVERHEAD
 from metric_planner_ros.ros.params import (PARAMETERS, PLANNER_OPTIONS, ConfigError, declare_all, field_marker_count,
                                            validate_config)
 from metric_planner_ros.ros.reconfigure import ReconfigureMixin
+from metric_planner_ros.ros.replanning import ReplanningMixin
 from metric_planner_ros.ros.revisions import RevisionLog, SceneRecord
 from metric_planner_ros.ros.safety import Rejected, never_raises
 from metric_planner_ros.ros.shutdown import run_node
@@ -69,7 +70,7 @@ def graph_size(planner, grid_size: int) -> int:
     return int(grid_size) if stride == 1 else (int(grid_size) + 2) // 2
 
 
-class MetricPlannerNode(MapMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
+class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
     """ROS 2 front end of the learned-metric planner (lifecycle: see metric_planner_ros.ros.lifecycle)."""
 
     NODE_NAME = NODE_NAME
@@ -82,7 +83,9 @@ class MetricPlannerNode(MapMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
         self._budget = PlanBudget()                # limits, plan-time estimate, mirror of the planner's cache
         self._discs, self._start, self._goal = {}, np.zeros(0), np.zeros(0)
         self._field_key = self._field_msg = None
+        self._field_due = False                    # a plan's metric_field waits until no input is pending
         self._init_maps()
+        self._init_replanning()                    # the homotopy class of the node's own plans
         self._revisions = RevisionLog()            # kept across cleanup: a revision number is never reused
         self._inbox = Inbox()                      # the newest accepted input state (latest wins)
         self._active = False
@@ -170,6 +173,7 @@ class MetricPlannerNode(MapMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
             self._planner = None
             self._field_key = self._field_msg = None
             self._release_maps()
+            self._reset_replanning()
 
     # ------------------------------------------------------------------ limits and revisions
     def _graph_size(self, grid_size: int) -> int:
@@ -253,6 +257,7 @@ class MetricPlannerNode(MapMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
                     continue
                 pending = self._inbox.take()
                 if pending is None:
+                    self._publish_field_when_idle()    # latest wins for the field too
                     return
                 self._plan_pending(pending)
 
@@ -270,11 +275,12 @@ class MetricPlannerNode(MapMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
                 return self._refuse_pending(pending, f'{which.upper()}_OUTSIDE_MAP',
                                             f'{which} {xy.tolist()} outside bounds {list(bounds)}')
         estimate = self._estimate(state.discs, self._cfg, goal=state.goal, field=field, occupancy=state.map)
-        result = self._plan(state.discs, state.start, state.goal, occupancy=state.map)
+        result = self._plan(state.discs, state.start, state.goal, occupancy=state.map, consistent=True)
         if result.reason in ('INVALID_INPUT', LIMIT_EXCEEDED) and not result.success:
             return self._refuse_pending(pending, result.reason, result.message)
         self._commit_state(state, pending.source)
-        self._answer(result, pending.source, estimate, pending.stamp_ns, pending.skipped)
+        self._answer(result, pending.source, estimate, pending.stamp_ns, pending.skipped, field='idle',
+                     seq=(pending.seq, pending.accepted))
         return True
 
     def _refuse_pending(self, pending, reason: str, message: str) -> bool:
@@ -464,7 +470,7 @@ class MetricPlannerNode(MapMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
                             tuple(getattr(self._planner, k, None) for k in PLANNER_OPTIONS)),
                 'field_key': self._field_key,
                 'map': map_identity(self._map), 'map_revision': self._map_revision,
-                'pending': self._inbox.snapshot()[2],
+                'pending': self._inbox.snapshot()[2], **self._replanning_snapshot(),
             }
 
 

@@ -56,6 +56,10 @@ PARAMETERS = {
     'robot_radius': (0.0, _descriptor(
         'Discs are inflated by this radius (m) for planning and checking.',
         ParameterType.PARAMETER_DOUBLE, fp_range=(0.0, 5.0))),
+    'switch_margin': (0.05, _descriptor(
+        "Temporal consistency of the node's own plans: keep the previous plan's side of every obstacle unless "
+        'the cheapest other class is cheaper by this fraction (0 = always the cheapest: the naive replanner).',
+        ParameterType.PARAMETER_DOUBLE, fp_range=(0.0, 1.0), constraints='0 <= switch_margin < 1')),
     'checkpoint': ('', _descriptor(
         'Model checkpoint file; empty = the weights shipped with the package.',
         ParameterType.PARAMETER_STRING)),
@@ -146,6 +150,9 @@ def validate_config(cfg: dict) -> None:
         raise ConfigError(f"neighbourhood must be 8 or 16, got {cfg['neighbourhood']}")
     if not math.isfinite(cfg['robot_radius']) or cfg['robot_radius'] < 0:
         raise ConfigError(f"robot_radius must be finite and >= 0, got {cfg['robot_radius']}")
+    m = cfg['switch_margin']
+    if isinstance(m, bool) or not isinstance(m, (int, float)) or not (math.isfinite(m) and 0.0 <= m < 1.0):
+        raise ConfigError(f'switch_margin must be a number in [0, 1), got {m}')
     cells = cfg['grid_size'] ** 2
     if cells > cfg['max_grid_cells']:
         raise ConfigError(f"grid_size {cfg['grid_size']} gives {cells} lattice cells, over max_grid_cells "

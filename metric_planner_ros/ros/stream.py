@@ -11,6 +11,11 @@ queued: the inbox holds at most one pending state, whatever the input rate.
 Latency: every pending state carries the stamp of its newest input (the message's
 ``header.stamp``; its receipt time when the stamp is zero or later than the receipt, e.g. a skewed
 clock); ``latency_ms`` is the time from that stamp to the publication of the plan.
+
+Staleness: accepted inputs are numbered 1, 2, ... (``Pending.seq``: the number of the newest input merged into
+the pending state); ``take`` notes how many inputs had been accepted at that moment (``Pending.accepted``). A
+plan is on the newest state when it started iff ``seq == accepted`` (diagnostics ``input_seq`` and
+``inputs_accepted``).
 """
 from __future__ import annotations
 
@@ -49,6 +54,8 @@ class Pending:
     changes: frozenset     # which of CHANGES differ from the state the worker took last
     inputs: int            # accepted inputs merged into this state (>= 1)
     stamp_ns: int          # the newest input's stamp (ROS time, ns)
+    seq: int = 0           # the newest input's number among all accepted inputs (1, 2, ...)
+    accepted: int = 0      # inputs accepted when the worker took this state (== seq: the newest one)
 
     @property
     def skipped(self) -> int:
@@ -93,7 +100,7 @@ class Inbox:
             if old is not None:
                 self.superseded += 1
             self._pending = Pending(state, source, frozenset(changes) | (old.changes if old else frozenset()),
-                                    (old.inputs if old else 0) + 1, int(stamp_ns))
+                                    (old.inputs if old else 0) + 1, int(stamp_ns), self.accepted + 1)
             self._head = state
             self.accepted += 1
             return self._pending
@@ -102,7 +109,7 @@ class Inbox:
         """The pending state for the worker (None if nothing new); the head stays as it is."""
         with self.lock:
             pending, self._pending = self._pending, None
-            return pending
+            return None if pending is None else replace(pending, accepted=self.accepted)
 
     def revert(self, state: InputState) -> None:
         """The worker refused what it took: unless a newer input is pending, the head is ``state`` again."""
