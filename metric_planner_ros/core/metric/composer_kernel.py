@@ -24,10 +24,22 @@ import math
 
 import numpy as np
 
-from ..compile import njit, njit_fast
+from ..compile import njit, njit_fast, njit_inline
 from .fexp import fexp
 
 BIN_MIN_KEYPOINTS = 16    # with more keypoints (and a cut-off), each block visits only those that can reach it
+
+
+@njit_inline
+def _block_box(px, py, a0, a1):
+    """Bounding box (xlo, xhi, ylo, yhi) of the points a0..a1-1 of one block."""
+    xlo, xhi, ylo, yhi = px[a0], px[a0], py[a0], py[a0]
+    for j in range(a0, a1):
+        xlo = min(xlo, px[j])
+        xhi = max(xhi, px[j])
+        ylo = min(ylo, py[j])
+        yhi = max(yhi, py[j])
+    return xlo, xhi, ylo, yhi
 
 
 @njit_fast
@@ -66,13 +78,7 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
     for b in range(starts.shape[0]):
         a0, a1 = starts[b], ends[b]
         n = a1 - a0
-        # bounding box of the block, for the cut-off
-        xlo, xhi, ylo, yhi = px[a0], px[a0], py[a0], py[a0]
-        for j in range(a0, a1):
-            xlo = min(xlo, px[j])
-            xhi = max(xhi, px[j])
-            ylo = min(ylo, py[j])
-            yhi = max(yhi, py[j])
+        xlo, xhi, ylo, yhi = _block_box(px, py, a0, a1)     # for the cut-off
         dgx = max(max(xlo - gx0, gx0 - xhi), 0.0)
         dgy = max(max(ylo - gy0, gy0 - yhi), 0.0)
         lbg = math.log(dgx * dgx + dgy * dgy + 1e-12)
@@ -183,12 +189,7 @@ def _candidates(starts, ends, px, py, kx, ky, r2, goal_idx, g2, gx0, gy0, cell, 
     n_out = 0
     for b in range(nb):
         a0, a1 = starts[b], ends[b]
-        xlo, xhi, ylo, yhi = px[a0], px[a0], py[a0], py[a0]
-        for j in range(a0, a1):
-            xlo = min(xlo, px[j])
-            xhi = max(xhi, px[j])
-            ylo = min(ylo, py[j])
-            yhi = max(yhi, py[j])
+        xlo, xhi, ylo, yhi = _block_box(px, py, a0, a1)
         c = 0
         i0 = max(0, int(math.floor((xlo - x0) / cell)) - 1)
         i1 = min(nbx - 1, int(math.floor((xhi - x0) / cell)) + 1)
