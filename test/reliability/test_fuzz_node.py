@@ -240,6 +240,7 @@ PARAM_VALUES = {
     'neighbourhood': st.one_of(st.integers(-1, 20), st.just(2 ** 40)),
     'refine': st.booleans(), 'guard': st.booleans(),
     'robot_radius': st.one_of(st.floats(-0.1, 0.3), any_float),
+    'switch_margin': st.one_of(st.floats(-0.1, 1.1), st.sampled_from([0.0, 1.0, 0.999999]), any_float),
     'checkpoint': st.sampled_from(['', '/nonexistent.pt', '/dev/zero', '.', '/etc/passwd',
                                    'metric_planner_ros/weights/default.csv', 'metric_planner_ros/weights/default.json']),
     'field_stride': st.one_of(st.integers(-2, 120), st.just(2 ** 40)),
