@@ -70,6 +70,15 @@ def targets(res: dict, before: dict | None = None) -> list[tuple]:
         out.append(("… within 2× of the bare scipy Dijkstra 101² (same run, per-scene pairs)",
                     f"floor {f(floor, 2)} ms; ours/floor median {f(cr, 2)}× wall, {f(crc, 2)}× CPU",
                     cr <= 2.0 if math.isfinite(cr) else None, crc <= 2.0 if math.isfinite(crc) else None))
+        grid = "grid Dijkstra 101² (scipy, NavFn-style)"      # graph build + one search, as issue 12 defines it
+        pg = paper.get(grid, {}).get("cold_over_peer", {})
+        rg = res.get("random", {}).get("methods", {}).get(grid, {}).get("cold_over_peer", {})
+        worst = max(pg.get("median", math.nan), rg.get("median", math.nan))
+        out.append(("cold plan 101² within 1× a bare scipy Dijkstra on the same grid, graph build + search "
+                    "(issue 10)", f"ours/Dijkstra median {f(pg.get('median', math.nan), 2)}× (max "
+                    f"{f(pg.get('max', math.nan), 2)}×) paper scenes, {f(rg.get('median', math.nan), 2)}× (max "
+                    f"{f(rg.get('max', math.nan), 2)}×) random; against the search alone: the row above",
+                    worst <= 1.0 if math.isfinite(worst) else None, None))
     comp = res.get("obstacles", {}).get("composer", {})
     if len(comp) >= 2 and all(comp.values()):
         ks = sorted(int(k) for k in comp)
@@ -217,7 +226,8 @@ def _before_after(res, before) -> list[str]:
     return rows
 
 
-KEPT = ("## Real maps (issue 12)",)     # sections other scripts write into the page (python -m bench.maps)
+# sections other scripts write into the page: python -m bench.maps, bench.incremental, bench.stream_load
+KEPT = ("## Real maps (issue 12)", "## Incremental field (issue 13)", "## Moving obstacles at 20 Hz (issue 13)")
 
 
 def _kept_sections(page: Path) -> list[str]:
