@@ -16,7 +16,13 @@ inputs_accepted``); ``homotopy`` and ``field_update`` (replanning.py).
 
 The node's own plans of stream inputs publish ``diagnostics`` and ``plan`` first and the ``metric_field``
 afterwards, once no newer input is pending (``_publish_field_when_idle``): a field superseded before it was
-drawn is never built, and building one never delays the plan it belongs to.
+drawn is never built, and building one never delays the plan it belongs to. While inputs stream in, that field
+goes out at most every ``FIELD_MIN_PERIOD`` seconds: building and publishing 441 ellipses costs the worker
+~20-30 ms, half of a 20 Hz period, and a message arriving meanwhile waits for it (bench/stream_load.py: the
+median latency halves without it). The newest scene's field is always published: by a one-shot timer in the
+worker's group when it is not yet time. Other answers (start-up, activation, a parameter change) publish their
+field at once. ``snapshot()`` reports the key of the field due (``_field_snapshot``), so a deferred field going
+out changes nothing a test compares.
 """
 from __future__ import annotations
 
@@ -29,6 +35,8 @@ from metric_planner_ros.core import Scene
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.limits import LIMIT_EXCEEDED
 from metric_planner_ros.ros.safety import Rejected
+
+FIELD_MIN_PERIOD = 0.25      # seconds between two metric_field messages of the plans of a busy stream
 
 
 class AnswersMixin:
@@ -124,24 +132,50 @@ class AnswersMixin:
         self._plan_pub.publish(msg)
         if field == 'idle':
             self._field_due = True
+            try:
+                self._field_due_key = self._field_key_now()
+            except Exception:  # noqa: BLE001 - _publish_field reports it
+                self._field_due_key = None
         elif field:
             self._field_due = False
             self._publish_field()
 
     def _publish_field_when_idle(self) -> None:
-        """The worker found no pending input: publish the field of the newest committed scene, if it is due."""
-        if self._field_due and self._active:
-            self._field_due = False
-            self._publish_field()
+        """The worker found no pending input: publish the field of the newest committed scene if it is due, or, less
+        than FIELD_MIN_PERIOD after the last one, arm the field timer (without an executor: at once)."""
+        if not (self._field_due and self._active):
+            return
+        if (self._field_sent + FIELD_MIN_PERIOD > time.monotonic() and self.executor is not None
+                and self._field_timer is not None):
+            if self._field_timer.is_canceled():
+                self._field_timer.reset()            # fires once, FIELD_MIN_PERIOD from now (_on_field_timer)
+            return
+        self._field_due = False
+        self._publish_field()
+
+    def _on_field_timer(self) -> None:
+        """The field timer (worker group), one shot: the worker publishes the due field if it is idle."""
+        self._field_timer.cancel()
+        self._drain()
+
+    def _field_snapshot(self):
+        """The key of the field due, else of the last one built (snapshot(): a deferred field changes nothing)."""
+        return self._field_due_key if self._field_due else self._field_key
+
+    def _field_key_now(self) -> tuple:
+        """The key of the committed state's field (on a map: of its preparation, which the plan just used)."""
+        if self._map is not None:
+            return self._map_field_key()
+        cfg = self._cfg
+        return (conv.discs_array(self._discs).tobytes(), self._goal.tobytes(), tuple(cfg['bounds']), cfg['grid_size'],
+                cfg['field_stride'], cfg['global_frame'], self._planner_gen)
 
     def _publish_field(self) -> None:
         """Publish the metric field for the current obstacles, goal and map (cached per change)."""
         cfg = self._cfg
         stamp = self.get_clock().now().to_msg()
         try:
-            key = self._map_field_key() if self._map is not None else (
-                conv.discs_array(self._discs).tobytes(), self._goal.tobytes(), tuple(cfg['bounds']), cfg['grid_size'],
-                cfg['field_stride'], cfg['global_frame'], self._planner_gen)
+            key = self._field_key_now()
             if key != self._field_key:
                 self._field_key, self._field_msg = key, self._field_message(stamp)
         except Exception as e:  # noqa: BLE001 - a bad field must not take the node down
@@ -151,6 +185,7 @@ class AnswersMixin:
             msg.markers[0].header.stamp = stamp
             self._field_key, self._field_msg = None, msg
         self._field_pub.publish(self._field_msg)
+        self._field_sent = time.monotonic()
 
     def _field_message(self, stamp) -> MarkerArray:
         if self._map is not None:

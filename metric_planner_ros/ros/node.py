@@ -40,7 +40,7 @@ from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 
 from metric_planner_ros.ros import conversions as conv
-from metric_planner_ros.ros.answers import AnswersMixin
+from metric_planner_ros.ros.answers import FIELD_MIN_PERIOD, AnswersMixin
 from metric_planner_ros.ros.lifecycle import ManagedNode
 from metric_planner_ros.ros.map_planning import MapMixin
 from metric_planner_ros.ros.limits import (LIMIT_EXCEEDED, MARKER_ARRAY_OVERHEAD, MARKER_BYTES, MARKERS_PER_OBSTACLE,
@@ -84,6 +84,8 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
         self._discs, self._start, self._goal = {}, np.zeros(0), np.zeros(0)
         self._field_key = self._field_msg = None
         self._field_due = False                    # a plan's metric_field waits until no input is pending
+        self._field_due_key = None                 # ... the key it will have
+        self._field_sent, self._field_timer = -1e9, None    # when the last field went out; its one-shot timer
         self._init_maps()
         self._init_replanning()                    # the homotopy class of the node's own plans
         self._revisions = RevisionLog()            # kept across cleanup: a revision number is never reused
@@ -149,6 +151,9 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
         add(self._create_map_subscription())      # raw, like obstacles; transient local, as map_server publishes
         add(self.create_service(GetPlan, '~/make_plan', self._on_make_plan, callback_group=self._service_group))
         self._wake = add(self.create_guard_condition(self._on_wake, callback_group=self._worker_group))
+        self._field_timer = add(self.create_timer(FIELD_MIN_PERIOD, self._on_field_timer_safe,
+                                                  callback_group=self._worker_group))
+        self._field_timer.cancel()
 
     def _activate(self) -> None:
         with self._lock:
@@ -174,6 +179,7 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
             self._field_key = self._field_msg = None
             self._release_maps()
             self._reset_replanning()
+            self._field_due, self._field_timer = False, None     # the timer is destroyed with the interfaces
 
     # ------------------------------------------------------------------ limits and revisions
     def _graph_size(self, grid_size: int) -> int:
@@ -244,6 +250,10 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
     @never_raises
     def _on_wake(self) -> None:
         self._drain()
+
+    @never_raises
+    def _on_field_timer_safe(self) -> None:
+        self._on_field_timer()
 
     def _drain(self) -> None:
         """The planning worker: plan the newest pending state until there is none (one at a time)."""
@@ -468,7 +478,7 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
                                for k, v in ((n, self.get_parameter(n).value) for n in PARAMETERS)},
                 'planner': (id(self._planner), self._planner_gen,
                             tuple(getattr(self._planner, k, None) for k in PLANNER_OPTIONS)),
-                'field_key': self._field_key,
+                'field_key': self._field_snapshot(),
                 'map': map_identity(self._map), 'map_revision': self._map_revision,
                 'pending': self._inbox.snapshot()[2], **self._replanning_snapshot(),
             }

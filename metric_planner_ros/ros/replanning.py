@@ -3,8 +3,7 @@
 A mixin of :class:`metric_planner_ros.ros.node.MetricPlannerNode`. The plans the node publishes on ``plan``
 for its own start and goal (inputs on ``obstacles``, ``goal_pose``, ``initialpose``, parameter changes,
 activation) go through the core's ``plan.consistency.ConsistentPlanner``: it keeps the previous plan's side of
-every disc unless the cheapest new class is cheaper by ``switch_margin`` (0: always the cheapest class, the
-naive replanner), so a disc crossing the start-goal line does not make the plan flip back and forth. Each of
+every disc unless the cheapest new class is cheaper by ``switch_margin`` (0: the naive replanner, below), so a disc crossing the start-goal line does not make the plan flip back and forth. Each of
 those plans reports ``homotopy`` in ``diagnostics``: ``new`` (no previous plan to keep: the first one, a new
 goal, a start moved off the previous path), ``same`` (the cheapest path is in the previous class), ``kept``
 (the previous class, refined on the new scene, was kept against a cheaper other class) or ``switched``. With

@@ -231,7 +231,8 @@ def test_field_is_recomputed_only_when_scene_or_goal_changes(harness, monkeypatc
     wait_for(lambda: len(harness.fields) > n_fields, what='the republished metric field')
     assert calls == [] and len(harness.fields) == n_fields + 1   # republished, not recomputed
     harness.send_goal(1.0, -0.5)
-    assert len(calls) == 1
+    # ... at most FIELD_MIN_PERIOD after the previous field (answers.py): wait for it
+    wait_for(lambda: len(calls) == 1 and len(harness.fields) == n_fields + 2, what='the recomputed field')
     harness.make_plan([-1.0, 0.0], [1.0, -0.5])
     harness.make_plan([-1.0, 0.3], [1.0, -0.5])
     assert len(calls) == 1
