@@ -115,6 +115,30 @@ def test_thin_wall_is_a_chain_of_small_overlapping_discs():
     assert 0 < c.covered_extra_area < 25 * (math.pi / 2 - 1) * s * s
 
 
+def test_crossing_thick_walls_take_few_discs():
+    """Two crossing 8-cell walls (a corridor map's walls): about 2 discs per 8 x 3 cells of wall, not a fringe of
+    small discs round misaligned tiles (tile sizes 13, 7, 3 gave 437 discs here; 13, 9, 5, 3 give 165)."""
+    b = np.zeros((240, 240), bool)
+    b[16:24, 20:220] = True
+    b[20:220, 116:124] = True
+    s = 0.05
+    c = cover_with_discs(b, s, max_radius=0.5, max_overshoot=1.5 * s, area=False)
+    assert uncovered(b, s, (0.0, 0.0), c.discs).size == 0
+    assert c.n_discs <= 200
+
+
+def test_cover_ignores_layout_and_skips_the_area_on_request():
+    rng = np.random.default_rng(3)
+    big = rng.random((70, 90)) < 0.3
+    view = big[5:65:1, 3:83]                                   # a non-contiguous view
+    ro = view.copy()
+    ro.setflags(write=False)
+    ref = cover_with_discs(view.copy(), 0.05, (1.0, 2.0), max_overshoot=0.075)
+    for b in (view, ro, np.asfortranarray(view)):
+        c = cover_with_discs(b, 0.05, (1.0, 2.0), max_overshoot=0.075, area=False)
+        assert np.array_equal(c.discs, ref.discs) and math.isnan(c.covered_extra_area)
+
+
 def test_isolated_cell_extra_area_is_the_disc_minus_the_square():
     b = np.zeros((5, 5), bool)
     b[2, 2] = True

@@ -124,3 +124,52 @@ def test_a_field_scaled_by_a_constant_is_refined_alike(planner):
         prep.h[:, 2] -= 25.0
     assert plain.success and scaled.success and plain.refined and scaled.refined
     assert scaled.length == pytest.approx(plain.length, rel=1e-2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_unsafe_cells_match_scipy_distance_transform(seed):
+    from scipy import ndimage
+    from metric_planner_ros.core.plan.map_collision import unsafe_cells
+    from metric_planner_ros.core.world.decompose import squared_edt
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        h, w = rng.integers(1, 45, 2)
+        b = rng.random((h, w)) < rng.random() ** 2
+        res, c = float(rng.choice([0.03, 0.05, 0.1])), float(rng.random() * 0.4)
+        d2 = squared_edt(b)
+        if b.any():
+            ref = ndimage.distance_transform_edt(~b)
+            assert np.array_equal(np.sqrt(d2.astype(float)), ref)
+            assert np.array_equal(unsafe_cells(b, res, c), ref * res <= c + math.sqrt(2.0) * res)
+        else:
+            assert (d2 == -1).all() and not unsafe_cells(b, res, c).any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_raster_guard_removes_every_edge_through_an_unsafe_cell(seed):
+    """Dense samples of every kept edge lie in safe cells inside the grid; the node fast path (a box of safe
+    cells round a node keeps all its edges) never keeps an edge the traversal would remove for an unsafe cell."""
+    from metric_planner_ros.core.plan.lattice import graph_shape
+    from metric_planner_ros.core.plan.map_collision import raster_guarded_edges, unsafe_cells
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        h, w = rng.integers(8, 50, 2)
+        res = float(rng.choice([0.03, 0.05]))
+        ox, oy = rng.normal(0.0, 500.0, 2)
+        b = rng.random((h, w)) < rng.random() * 0.05
+        unsafe = unsafe_cells(b, res, 0.05)
+        bounds = (ox, ox + w * res, oy, oy + h * res)
+        nx, ny = graph_shape(bounds, 2 * res)
+        lat = Lattice(bounds, nx, ny, OFFSETS_16)
+        removed = raster_guarded_edges(lat, unsafe, res, (ox, oy))
+        t = np.linspace(0.0, 1.0, 41)[1:-1]
+        for k, (dj, di) in enumerate(lat.offsets):
+            i, j = np.divmod(np.arange(lat.size), nx)
+            ok = (i + di >= 0) & (i + di < ny) & (j + dj >= 0) & (j + dj < nx) & ~removed[:, k]
+            a, c = lat.nodes[ok], lat.nodes[((i + di) * nx + (j + dj))[ok]]
+            p = a[:, None] + t[None, :, None] * (c - a)[:, None]
+            fi, fj = (p[..., 1] - oy) / res, (p[..., 0] - ox) / res
+            assert ((fi > -1e-6) & (fi < h + 1e-6) & (fj > -1e-6) & (fj < w + 1e-6)).all()
+            clear = (np.abs(fi - np.rint(fi)) > 1e-6) & (np.abs(fj - np.rint(fj)) > 1e-6)   # not on a grid line
+            ci, cj = np.clip(np.floor(fi).astype(int), 0, h - 1), np.clip(np.floor(fj).astype(int), 0, w - 1)
+            assert not (unsafe[ci, cj] & clear).any()

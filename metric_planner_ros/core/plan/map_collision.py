@@ -13,18 +13,31 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from ..compile import njit
+from ..world.cover_kernel import squared_edt
 from .lattice import Lattice
 
 
 def unsafe_cells(blocked: np.ndarray, resolution: float, clearance: float) -> np.ndarray:
-    """bool (H, W): cells whose square may lie within ``clearance`` metres of a blocked square (blocked ones too)."""
+    """bool (H, W): cells whose square may lie within ``clearance`` metres of a blocked square (blocked ones too).
+    The distance between centres is ``world.cover_kernel.squared_edt`` (compiled; the values of scipy's
+    ``distance_transform_edt``, which this used before, at a fifth of its time)."""
     if not blocked.any():
         return np.zeros(blocked.shape, dtype=bool)
-    d = ndimage.distance_transform_edt(~blocked) * resolution          # centre to the nearest blocked centre
-    return d <= clearance + math.sqrt(2.0) * resolution
+    return _within(squared_edt(np.array(blocked, dtype=bool, order="C")), float(resolution),   # one signature
+                   float(clearance) + math.sqrt(2.0) * float(resolution))
+
+
+@njit
+def _within(d2, res, limit):
+    """sqrt(d2) * res <= limit per cell (d2 >= 0), with the float operations of the numpy expression."""
+    H, W = d2.shape
+    out = np.empty((H, W), dtype=np.bool_)
+    for i in range(H):
+        for j in range(W):
+            out[i, j] = d2[i, j] >= 0 and math.sqrt(float(d2[i, j])) * res <= limit
+    return out
 
 
 @njit
@@ -69,10 +82,35 @@ def _segment_hits(unsafe, x0, y0, x1, y1):
 def _raster_guard(unsafe, res, ox, oy, nx, ny, xmin, ymin, hx, hy, dj, di, mirror, positive):
     """(ny*nx, D) True where the edge's segment meets an unsafe cell (both directions of each edge)."""
     D = dj.shape[0]
+    H, W = unsafe.shape
     bad = np.zeros((nx * ny, D), dtype=np.bool_)
+    # a node whose edges' bounding box, grown by a cell, lies in the grid and holds no unsafe cell keeps every
+    # edge (the traversal visits only cells of that box): one look-up in the prefix sums instead of D traversals
+    dj_lo, dj_hi, di_lo, di_hi = 0, 0, 0, 0
+    for k in positive:
+        dj_lo, dj_hi = min(dj_lo, dj[k]), max(dj_hi, dj[k])
+        di_lo, di_hi = min(di_lo, di[k]), max(di_hi, di[k])
+    # prefix sums over the cells round the lattice only (rows q0.., columns p0..); boxes outside: no fast path
+    q0 = min(max(int(math.floor((ymin - oy) / res)) - 2, 0), H)
+    q1 = min(max(int(math.floor((ymin + (ny - 1) * hy - oy) / res)) + 3, q0), H)
+    p0 = min(max(int(math.floor((xmin - ox) / res)) - 2, 0), W)
+    p1 = min(max(int(math.floor((xmin + (nx - 1) * hx - ox) / res)) + 3, p0), W)
+    csum = np.zeros((q1 - q0 + 1, p1 - p0 + 1), dtype=np.int32)
+    for ci in range(q1 - q0):
+        for cj in range(p1 - p0):
+            csum[ci + 1, cj + 1] = csum[ci, cj + 1] + csum[ci + 1, cj] - csum[ci, cj] + \
+                (1 if unsafe[q0 + ci, p0 + cj] else 0)
     for i in range(ny):
         for j in range(nx):
             ax, ay = (xmin + j * hx - ox) / res, (ymin + i * hy - oy) / res
+            c0 = int(math.floor((xmin + (j + dj_lo) * hx - ox) / res)) - 1
+            c1 = int(math.floor((xmin + (j + dj_hi) * hx - ox) / res)) + 1
+            r0 = int(math.floor((ymin + (i + di_lo) * hy - oy) / res)) - 1
+            r1 = int(math.floor((ymin + (i + di_hi) * hy - oy) / res)) + 1
+            if c0 >= p0 and r0 >= q0 and c1 < p1 and r1 < q1:
+                r0, r1, c0, c1 = r0 - q0, r1 - q0, c0 - p0, c1 - p0
+                if csum[r1 + 1, c1 + 1] - csum[r0, c1 + 1] - csum[r1 + 1, c0] + csum[r0, c0] == 0:
+                    continue
             for k in positive:
                 ti, tj = i + di[k], j + dj[k]
                 if ti < 0 or ti >= ny or tj < 0 or tj >= nx:

@@ -3,8 +3,9 @@
 Preparation (``prepare_map``), everything that does not depend on the goal, on the part of the map planning
 needs (the free cells' bounding box grown by ``MAP_CROP_MARGIN``; a SLAM map's unknown border is not planned on):
 
-  discs   the blocked cells as the paper's primitive (``world.decompose``, radii at most ``MAP_MAX_DISC_RADIUS``,
-          reaching at most ``MAP_COVER_OVERSHOOT`` cells past the cells), plus extra discs (e.g. markers);
+  discs   the blocked cells as the paper's primitive (``world.decompose``, compiled, without its area bookkeeping;
+          radii at most ``MAP_MAX_DISC_RADIUS``, reaching at most ``MAP_COVER_OVERSHOOT`` cells past the cells),
+          plus extra discs (e.g. markers);
   field   H of the obstacle keypoints on the lattice (spacing: the map's resolution, or ``resolution``),
           compiled, with the Composer's spatial bins; a goal-free model (features="local", goal="local")
           has obstacle terms that do not depend on the goal; only points in safe cells are evaluated;
@@ -69,6 +70,7 @@ class PreparedMap:
     obstacles: SceneTables | None = None
     tables: SceneTables | None = None  # every keypoint, the goal's at a placeholder (its row does not move with it)
     tile_box: tuple = ()              # per lattice tile, the bounding box of its points (lo, hi)
+    tile_ranges: tuple = ()           # per lattice tile, (starts, ends) of its points in tile order (int arrays)
     hc: np.ndarray | None = None      # unbounded obstacle H, rows (3, P), tile order
     live: np.ndarray | None = None
     h: np.ndarray | None = None       # bounded H (P, 3), lattice order
@@ -129,7 +131,7 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
     res, (ox, oy) = m.resolution, m.origin[:2]
     sub = blocked[i0:i1, j0:j1]
     cover = cover_with_discs(sub, res, (ox + j0 * res, oy + i0 * res), max_radius=max(MAP_MAX_DISC_RADIUS, res),
-                             max_overshoot=MAP_COVER_OVERSHOOT * res, area_samples=1) if sub.any() else None
+                             max_overshoot=MAP_COVER_OVERSHOOT * res, area=False) if sub.any() else None
     extra = np.asarray(extra_discs if extra_discs is not None else np.zeros((0, 3)), float).reshape(-1, 3)
     discs = np.concatenate([cover.discs if cover is not None else np.zeros((0, 3)), extra])
     t1 = time.perf_counter()
@@ -155,7 +157,8 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
         prep.obstacles = SceneTables(tab.wg[:K], tab.wo[:K], tab.hp[:K], tab.cg[:K], tab.co[:K], tab.blend[:K],
                                      tab.keypoints[:K], tab.goal)
         perm, ranges, pts = lat.tiles(True, TILE)
-        starts = np.array([a for a, _ in ranges])
+        starts, ends = (np.array(v, dtype=np.int64) for v in zip(*ranges))
+        prep.tile_ranges = (starts, ends)
         prep.tile_box = (np.minimum.reduceat(pts, starts, axis=0), np.maximum.reduceat(pts, starts, axis=0))
         prep.hc, prep.live = _obstacle_field(planner, prep, pts, ranges)
         prep.h, prep.g, prep.lambda_min = _metric(planner, lat, prep.hc, prep.live)
@@ -229,7 +232,8 @@ def _point_problem(prep: PreparedMap, p: np.ndarray, which: str) -> tuple[str, s
         return f"{name}_OUTSIDE_MAP", f"{which} {p.tolist()} outside the map {list(m.bounds)}"
     if not m.allow_unknown and m.cell_state(float(p[0]), float(p[1])) == "unknown":
         return f"{name}_IN_UNKNOWN", f"{which} {p.tolist()} is in an unknown cell (allow_unknown is off)"
-    if prep.grid.point_blocked(p, prep.robot_radius).blocked or (
+    # within robot_radius of a blocked square: grid.point_blocked's test, compiled (distance - r <= 0 iff d <= r)
+    if grid_polyline_clearance(prep.grid, p[None], prep.robot_radius) <= 0 or (
             len(prep.extra) and np.any(np.hypot(*(prep.extra[:, :2] - p).T) <= prep.extra[:, 2] + prep.robot_radius)):
         return f"{name}_OCCUPIED", (f"{which} {p.tolist()} is within robot_radius {prep.robot_radius} of a blocked "
                                     "cell or an obstacle")
@@ -263,8 +267,9 @@ class _GoalTerm:
         self.lambda_min = prep.lambda_min
         if not len(tiles):
             return
-        sel = np.concatenate([np.arange(*ranges[t]) for t in tiles])
-        sizes = np.array([ranges[t][1] - ranges[t][0] for t in tiles])
+        lo_t, hi_t = prep.tile_ranges[0][tiles], prep.tile_ranges[1][tiles]
+        sizes = hi_t - lo_t
+        sel = np.arange(int(sizes.sum())) + np.repeat(lo_t - np.cumsum(sizes) + sizes, sizes)   # the tiles' points
         sub = np.concatenate([[0], np.cumsum(sizes)])
         sub_ranges = list(zip(sub[:-1], sub[1:]))
         g_tab = SceneTables(tab.wg[-1:], tab.wo[-1:], tab.hp[-1:], tab.cg[-1:], tab.co[-1:], tab.blend[-1:],

@@ -13,7 +13,7 @@ Method (cell units). d(c) at cell centres: exact (nearest free *square*, by a lo
 offsets in increasing distance) where the Euclidean distance transform D of the blocked cells is
 <= 3, the lower bound D - sqrt(2)/2 elsewhere (at most 0.21 cells short), so r never exceeds the
 bound above. Then largest discs first, a multi-scale tiling: for odd tile sizes a = a_max ... 5, 3
-(ratio ~1.5), in 4 shifted tilings each, a tile holding uncovered blocked cells gets a disc at its
+(ratio ~1.3: 13, 9, 5, 3 for a 10-cell radius cap), in 4 shifted tilings each, a tile holding uncovered blocked cells gets a disc at its
 centre cell, or else at its uncovered cell of largest allowed radius (which follows walls the
 tiling misses), when that radius reaches all the tile's uncovered blocked cells. A disc marks the
 blocked cells it fully contains (row spans, exact corner test) and is credited with those it
@@ -21,7 +21,9 @@ covered first. Last, every still uncovered cell picks the blocked cell within 2 
 disc holds it with the largest radius (itself at worst: r >= sqrt(2)/2 from d >= 1/2, hence the
 minimum max_overshoot (sqrt(2) - 1)/2 cell), and the distinct picks become discs. So a 1-cell wall
 is a chain of one small disc per cell, a thick region a few large discs, and the unknown ring of
-a SLAM map (``outside_blocked``) a handful of discs reaching outside the map.
+a SLAM map (``outside_blocked``) a handful of discs reaching outside the map. The distance
+transform, the exact d(c), the tiling and the final pass are compiled (``world.cover_kernel``; no
+Python loop per cell or per disc).
 
 ``covered_extra_area`` is the area of the union of the discs over free cells *inside the map*:
 free cells inside a disc count whole; a partly covered one by Simpson's rule over 2 * ``area_samples``
@@ -47,6 +49,28 @@ blobs 2000x2000 @ 0.05 (1 590 445)               1.6 s   23 498   0.015  0.004  
 ===============================================  ======  =======  =====  =====  =======  =====  =====
 
 On 2000x2000 maps, 0.6-1 s of that is the area bookkeeping (``covered_extra_area``), 0.4 s the EDT.
+(That table predates the compiled kernels and the tile ratio 1.3; the planner's figures follow.)
+
+The map planner's cover (``plan.map_planner``: the crop of the bench maps, max_overshoot 1.5 cells,
+radius cap 0.5 m, ``area=False``; CPU ms per cover, load average ~1-2), numpy passes with tile
+sizes 13, 7, 3 (ratio 1.5) against the compiled kernels with 13, 9, 5, 3. The kernels alone give
+bit-identical discs (checked on every bench map and 1 900 random masks); the ratio removes the
+fringe of small discs that misaligned 7-tiles left along 8-cell walls (corridors: 3 601 -> 1 920
+discs; the Router's time follows the disc count) and costs a few percent more discs on maps whose
+thick blocks the 7-tiles fitted:
+
+=================================  =====  =====  =====  ======  =====
+map (crop)                         old    discs  new    +area   discs
+=================================  =====  =====  =====  ======  =====
+tb3_sandbox (150x142)              5.0    212    1.3    2.1     218
+rooms s0 (400x300)                 18.7   1705   6.4    8.4     987
+rooms s2 (700x450 @ 0.04)          41.7   3304   14.0   22.5    2405
+corridors s0 (400x400)             36.1   3601   10.2   14.7    1920
+corridors s2 (600x260 @ 0.04)      26.0   1285   10.7   14.6    1427
+warehouse s2 (900x500 @ 0.03)      56.3   1365   19.4   32.2    1481
+blobs s0 (400x376)                 17.5   824    5.8    8.2     816
+warehouse_large (1000x1700)        314.6  4977   94.8   134.3   5194
+=================================  =====  =====  =====  ======  =====
 """
 from __future__ import annotations
 
@@ -55,16 +79,17 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
+from .cover_kernel import _cover, _nearest_free, squared_edt
 from .occupancy import MapError, OccupancyMap, Problem
 
-__all__ = ["MIN_OVERSHOOT_CELLS", "DEFAULT_OVERSHOOT_CELLS", "DiscCover", "cover_with_discs", "cover_map"]
+__all__ = ["MIN_OVERSHOOT_CELLS", "DEFAULT_OVERSHOOT_CELLS", "DiscCover", "cover_with_discs", "cover_map",
+           "squared_edt"]
 
 MIN_OVERSHOOT_CELLS = (math.sqrt(2.0) - 1.0) / 2.0 + 1e-9   # an isolated cell needs r = sqrt(2)/2 from d = 1/2
 DEFAULT_OVERSHOOT_CELLS = 0.5
 _EXACT_UPTO = 3.0          # exact d(c) where the centre EDT <= this; lower bound beyond
-_LEVEL_RATIO = 1.5
+_LEVEL_RATIO = 1.3        # tile sizes 13, 9, 5, 3, 1 (1.5: 13, 7, 3, 1 missed 5, and gave 8-cell walls 1.9x the discs)
 _REACH = 2            # the final pass looks this many cells around each uncovered cell
 _CHUNK = 1 << 22           # (disc, cell) pairs per vectorised chunk
 _SQRT1_2 = math.sqrt(0.5)
@@ -96,7 +121,7 @@ def _free_distance(blocked: np.ndarray, outside_blocked: bool) -> np.ndarray:
     grid = blocked if outside_blocked else np.pad(blocked, 1, constant_values=False)
     if grid.all():
         return np.where(blocked, np.inf, 0.0)
-    D = ndimage.distance_transform_edt(grid)
+    D = np.sqrt(squared_edt(~grid))                  # = ndimage.distance_transform_edt(grid), compiled
     if not outside_blocked:
         D = D[1:-1, 1:-1]
     d = np.where(blocked, D - _SQRT1_2, 0.0)
@@ -111,14 +136,8 @@ def _free_distance(blocked: np.ndarray, outside_blocked: bool) -> np.ndarray:
         oy, ox = oy[keep], ox[keep]
         g = np.hypot(np.maximum(np.abs(oy) - 0.5, 0.0), np.maximum(np.abs(ox) - 0.5, 0.0))
         order = np.lexsort((ox, oy, g))
-        val = np.full(rows.size, np.inf)
-        todo = np.arange(rows.size)
-        for i in order:
-            hit = free[rows[todo] + pad + oy[i], cols[todo] + pad + ox[i]]
-            val[todo[hit]] = g[i]
-            todo = todo[~hit]
-            if todo.size == 0:
-                break
+        val = _nearest_free(free, rows.astype(np.int64) + pad, cols.astype(np.int64) + pad,
+                            oy[order].astype(np.int64), ox[order].astype(np.int64), g[order])
         d[rows, cols] = np.where(np.isfinite(val), val, d[rows, cols])   # finite for every such cell (D <= 3)
     return d
 
@@ -215,66 +234,6 @@ def _extra_area(cr, cc, rad, blocked: np.ndarray, rows: int) -> float:
     return area
 
 
-def _best_coverers(ur, uc, rad: np.ndarray, H: int, W: int):
-    """The final pass: every uncovered cell picks, among the blocked cells within _REACH whose allowed disc holds
-    it, the one of largest radius (then nearest, then first in row-major order); the distinct picks are the discs.
-    Each cell is among its own candidates, so this never needs more discs than cells."""
-    best_r = np.full(len(ur), -np.inf)
-    best_d = np.full(len(ur), np.inf)
-    best = (ur.astype(np.int64) * W + uc)
-    k = _REACH
-    offs = sorted(((dy, dx) for dy in range(-k, k + 1) for dx in range(-k, k + 1)), key=lambda o: (o[0], o[1]))
-    for dy, dx in offs:
-        r, c = ur + dy, uc + dx
-        ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
-        flat = np.where(ok, r.astype(np.int64) * W + c, 0)
-        rc = np.where(ok, rad[flat], -np.inf)
-        fc2 = (abs(dy) + 0.5) ** 2 + (abs(dx) + 0.5) ** 2
-        better = (rc > 0) & (rc * rc >= fc2) & ((rc > best_r) | ((rc == best_r) & (fc2 < best_d)))
-        best_r[better], best_d[better], best[better] = rc[better], fc2, flat[better]
-    centre = np.unique(best)
-    return centre // W, centre % W
-
-
-def _tile_discs(ur, uc, ru, a: int, sy: int, sx: int, rad: np.ndarray, H: int, W: int):
-    """One tiling pass: a disc (centre row, col) per tile whose uncovered blocked cells (ur, uc) it can hold.
-
-    Two centres are tried per tile: the tile's centre cell, then its uncovered cell of largest
-    allowed radius (nearest the tile centre on a tie; this one follows walls the tiling misses);
-    a disc is kept when its allowed radius reaches every uncovered blocked cell of the tile.
-    """
-    tr, tc = (ur - sy) // a, (uc - sx) // a
-    ntc = (W - sx) // a + 2
-    tid = (tr + 1) * ntc + (tc + 1)
-    nt = int(tid.max()) + 1
-    has = np.zeros(nt, bool)
-    has[tid] = True
-    tiles = np.flatnonzero(has)
-    ttr, ttc = tiles // ntc - 1, tiles % ntc - 1
-    tgr = np.zeros(nt, ur.dtype)
-    tgc = np.zeros(nt, ur.dtype)
-    tgr[tiles] = (np.maximum(sy + ttr * a, 0) + np.minimum(sy + (ttr + 1) * a, H) - 1) // 2   # centre cell of
-    tgc[tiles] = (np.maximum(sx + ttc * a, 0) + np.minimum(sx + (ttc + 1) * a, W) - 1) // 2   # the clipped tile
-    gr, gc = tgr[tid], tgc[tid]
-    kv = ru - 1e-7 * ((ur - gr) ** 2 + (uc - gc) ** 2).astype(float) / (a * a)
-    tmax = np.full(nt, -np.inf)
-    np.maximum.at(tmax, tid, kv)
-    sel = np.full(nt, len(ur))
-    top = np.flatnonzero(kv == tmax[tid])
-    np.minimum.at(sel, tid[top], top)
-    ar, ac = ur[sel[tid]], uc[sel[tid]]
-    need_a, need_g = np.zeros(nt), np.zeros(nt)
-    np.maximum.at(need_g, tid, (np.abs(ur - gr) + 0.5) ** 2 + (np.abs(uc - gc) + 0.5) ** 2)
-    np.maximum.at(need_a, tid, (np.abs(ur - ar) + 0.5) ** 2 + (np.abs(uc - ac) + 0.5) ** 2)
-    cg = tgr[tiles].astype(np.int64) * W + tgc[tiles]
-    ca = ur[sel[tiles]].astype(np.int64) * W + uc[sel[tiles]]
-    rg, ra = rad[cg], rad[ca]                           # -inf on free cells: never a centre
-    ok_g = (rg > 0) & (need_g[tiles] <= rg * rg)
-    ok_a = ~ok_g & (ra > 0) & (need_a[tiles] <= ra * ra)
-    centre = np.concatenate([cg[ok_g], ca[ok_a]])
-    return centre // W, centre % W
-
-
 def _levels(a_max: int) -> list[int]:
     out, a = [], a_max if a_max % 2 else a_max - 1
     while a >= 1:
@@ -287,12 +246,13 @@ def _levels(a_max: int) -> list[int]:
 
 def cover_with_discs(blocked: np.ndarray, resolution: float, origin_xy=(0.0, 0.0), max_radius: float | None = None,
                      max_overshoot: float | None = None, outside_blocked: bool = True,
-                     area_samples: int = 8) -> DiscCover:
+                     area_samples: int = 8, area: bool = True) -> DiscCover:
     """Discs (world x, y, r) covering every blocked cell's square, each within max_overshoot of the blocked cells.
 
     ``max_overshoot`` (m, default 0.5 cell, minimum (sqrt(2) - 1)/2 cell) trades disc count against
     how far discs reach into free space; ``max_radius`` (m, >= sqrt(2)/2 cell) caps the radius;
-    ``outside_blocked`` counts the outside of the map as blocked when sizing discs.
+    ``outside_blocked`` counts the outside of the map as blocked when sizing discs; ``area=False`` skips the
+    area bookkeeping (``covered_extra_area`` is then NaN; the planner does not need it).
     """
     problems: list[Problem] = []
     b = np.asarray(blocked)
@@ -324,41 +284,14 @@ def cover_with_discs(blocked: np.ndarray, resolution: float, origin_xy=(0.0, 0.0
     cap = math.hypot(H, W) if max_radius is None else min(float(max_radius) / s, math.hypot(H, W) + 1.0)
     d = _free_distance(b, outside_blocked)
     rad = np.where(b, np.minimum(d + m / s, cap), -np.inf).ravel()
-    covered = np.zeros(H * W, bool)
-    U = np.flatnonzero(b.ravel())
-    ur, uc, ru = (U // W).astype(np.int32), (U % W).astype(np.int32), rad[U]
-    out_r, out_c, out_credit = [], [], []
     a_max = int(min(math.sqrt(2.0) * float(rad.max()), max(H, W) + 1))
-    for a in _levels(max(a_max, 1)):
-        h = a // 2
-        for sy, sx in ([(0, 0)] if a == 1 else [(0, 0), (h, h), (0, h), (h, 0)]):
-            if U.size == 0:
-                break
-            if a == 1:
-                tcr, tcc = _best_coverers(ur, uc, rad, H, W)
-            else:
-                tcr, tcc = _tile_discs(ur, uc, ru, a, sy, sx, rad, H, W)
-            if tcr.size == 0:
-                continue
-            credit = np.zeros(len(tcr))
-            new = []
-            for dd, rr, cl in _cells(_spans(tcr, tcc, rad[tcr * W + tcc], H, W, inside=True)):
-                flat = rr * W + cl
-                fresh = b.ravel()[flat] & ~covered[flat]
-                f_fc = np.hypot(np.abs(rr[fresh] - tcr[dd[fresh]]) + 0.5, np.abs(cl[fresh] - tcc[dd[fresh]]) + 0.5)
-                np.maximum.at(credit, dd[fresh], f_fc)
-                new.append(flat[fresh])
-            for f in new:                                # after the pass: every disc is credited alike
-                covered[f] = True
-            out_r.append(tcr), out_c.append(tcc), out_credit.append(credit)
-            left = ~covered[U]
-            U, ur, uc, ru = U[left], ur[left], uc[left], ru[left]
-    if U.size:   # pragma: no cover - the a = 1 pass covers every remaining cell
-        raise RuntimeError(f"internal error: {U.size} blocked cells left uncovered")
-    cr, cc, credit = np.concatenate(out_r), np.concatenate(out_c), np.concatenate(out_credit)
+    cen, credit, left = _cover(np.array(b, dtype=bool, order="C").ravel(), rad, H, W,   # writable: one signature
+                               np.array(_levels(max(a_max, 1)), np.int64), _REACH)
+    if left:   # pragma: no cover - the a = 1 pass covers every remaining cell
+        raise RuntimeError(f"internal error: {left} blocked cells left uncovered")
     keep = credit > 0
-    cr, cc, credit = cr[keep], cc[keep], credit[keep]
-    extra = _extra_area(cr, cc, credit, b, area_samples) * s * s
+    cr, cc, credit = cen[keep] // W, cen[keep] % W, credit[keep]
+    extra = _extra_area(cr, cc, credit, b, area_samples) * s * s if area else math.nan
     pad = 1e-9 * s + 1e-12 * (float(np.abs(o).max()) + max(H, W) * s)   # world-coordinate rounding margin
     discs = np.stack([o[0] + (cc + 0.5) * s, o[1] + (cr + 0.5) * s, credit * s + pad], 1)
     discs.setflags(write=False)
