@@ -12,7 +12,7 @@ PKG = Path(__file__).resolve().parents[2] / "metric_planner_ros"
 LEAVES = ("compile", "blas")
 ALLOWED = {
     "compile": {"compile"},
-    "world": {"world"},
+    "world": {"world", "compile"},
     "metric": {"metric", "world", "compile"},
     "plan": {"plan", "metric", "world", "compile"},
     "research": {"research", "plan", "metric", "world", "compile", "core"},

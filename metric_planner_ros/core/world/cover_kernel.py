@@ -2,18 +2,14 @@
 to the nearest free square near walls, and the multi-scale tiling with its final pass (``_cover``), whose steps
 are described in ``world.decompose``'s docstring; they replaced numpy passes with the same output (bit-identical
 discs on every bench map and on random masks), ~3x faster, and scipy's ``distance_transform_edt``, ~5x.
-
-The layout (test/core/test_layout.py) lets a world module import only world modules, so this one uses numba
-with the options of ``core.compile.njit`` (IEEE semantics, on-disk cache, no GIL) rather than that leaf.
 """
 from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-njit = numba.njit(cache=True, nogil=True, error_model="numpy")     # = core.compile.njit
+from ..compile import njit
 
 __all__ = ["squared_edt"]
 
