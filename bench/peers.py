@@ -169,6 +169,38 @@ def _ompl(seed: int = 1):
     return ob, og, ou
 
 
+def ompl_problem(bounds, valid, resolution: float, start, goal):
+    """An OMPL SimpleSetup on the rectangle ``bounds`` (xmin, xmax, ymin, ymax) with the Python validity checker
+    ``valid``, motions checked every ``resolution`` (a fraction of the extent), and the start and goal set:
+    (setup, space information, start state, goal state)."""
+    ob, og, _ = _ompl()
+    xmin, xmax, ymin, ymax = bounds
+    space = ob.RealVectorStateSpace(2)
+    b = ob.RealVectorBounds(2)
+    b.setLow(0, float(xmin))
+    b.setHigh(0, float(xmax))
+    b.setLow(1, float(ymin))
+    b.setHigh(1, float(ymax))
+    space.setBounds(b)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(valid)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(resolution)
+    st, gl = space.allocState(), space.allocState()
+    st[0], st[1] = float(start[0]), float(start[1])
+    gl[0], gl[1] = float(goal[0]), float(goal[1])
+    ss.setStartAndGoalStates(st, gl)
+    return ss, si, st, gl
+
+
+def ompl_solution(ss, simplify: bool) -> np.ndarray:
+    """The solved setup's path (N, 2), shortcut and smoothed first with ``simplify``."""
+    if simplify:
+        ss.simplifySolution()
+    p = ss.getSolutionPath()
+    return np.array([[p.getState(i)[0], p.getState(i)[1]] for i in range(p.getStateCount())])
+
+
 def ompl_plan(scene, planner: str, budget_s: float, simplify: bool = False,
               resolution: float = 0.001) -> PeerRun:
     """OMPL on R^2 with a plain-Python validity checker against the exact discs.
@@ -191,28 +223,9 @@ def ompl_plan(scene, planner: str, budget_s: float, simplify: bool = False,
         return True
 
     t0 = time.perf_counter()
-    space = ob.RealVectorStateSpace(2)
-    b = ob.RealVectorBounds(2)
-    b.setLow(0, xmin)
-    b.setHigh(0, xmax)
-    b.setLow(1, ymin)
-    b.setHigh(1, ymax)
-    space.setBounds(b)
-    ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(valid)
-    si = ss.getSpaceInformation()
-    si.setStateValidityCheckingResolution(resolution)
-    start, goal = space.allocState(), space.allocState()
-    start[0], start[1] = float(scene.start[0]), float(scene.start[1])
-    goal[0], goal[1] = float(scene.goal[0]), float(scene.goal[1])
-    ss.setStartAndGoalStates(start, goal)
+    ss, si, _, _ = ompl_problem(scene.bounds, valid, resolution, scene.start, scene.goal)
     ss.setPlanner(og.RRTstar(si) if planner == "RRTstar" else og.RRTConnect(si))
     ss.solve(budget_s)
     solved = bool(ss.haveExactSolutionPath())
-    path = np.zeros((0, 2))
-    if solved:
-        if simplify:
-            ss.simplifySolution()
-        p = ss.getSolutionPath()
-        path = np.array([[p.getState(i)[0], p.getState(i)[1]] for i in range(p.getStateCount())])
+    path = ompl_solution(ss, simplify) if solved else np.zeros((0, 2))
     return PeerRun(path, (time.perf_counter() - t0) * 1e3, solved)
