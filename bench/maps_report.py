@@ -232,7 +232,9 @@ def render(res: dict) -> str:
               f"{b['meta']['load_average_at_start']}), {b.get('note', '')}. Each run's ratios pair figures of that "
               "run; absolute times move with the machine's load.", ""] + before_after(res, b)
     L += ["", f"For scale, Nav2's published figures (other hardware, not measured here; {NAV2}): on a large map a "
-          "roughly 75 m path takes NavFn about 146 ms and Smac 2D A* about 243 ms.", ""]
+          "roughly 75 m path takes NavFn about 146 ms and Smac 2D A* about 243 ms.", "",
+          "The node's resident memory on a 2000 × 2000 map (`python -m bench.map_memory`) is in docs/RELIABILITY.md, "
+          "\"Maps\": about 1.06 GiB after the preparation, 1.18 GiB after 20 plans.", ""]
     return "\n".join(L)
 
 
