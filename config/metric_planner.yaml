@@ -15,6 +15,8 @@
     bounds: [-1.5, 1.5, -1.5, 1.5]
     # On a map: unknown cells (-1) are free for planning (Nav2's allow_unknown); false: they are blocked.
     allow_unknown: false
+    # On a map: the planning lattice's spacing in metres (like a Nav2 costmap's resolution); 0 = the map's own.
+    resolution: 0.0
     # Lattice nodes per side of the planning graph (11..401).
     grid_size: 101
     # Graph connectivity, 8 or 16.

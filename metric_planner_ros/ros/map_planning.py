@@ -10,8 +10,8 @@ With a map, the bounds are the map's and every plan (``plan``, ``~/make_plan``) 
 ``MetricPlanner.prepare_map`` / ``plan_map``; the MarkerArray discs are obstacles on top of the map
 (``extra_discs``). The preparation (disc cover, guard, obstacle field, graph) runs in the planning
 worker, never in an input callback, and is kept while the map, the discs, ``robot_radius``,
-``allow_unknown`` and the planner are unchanged: a new start or goal reuses it. One preparation is held
-at a time (the old one is released before the next is built: two of a large map do not coexist). The
+``allow_unknown``, ``resolution`` and the planner are unchanged: a new start or goal reuses it. One
+preparation is held at a time (the old one is released before the next is built: two of a large map do not coexist). The
 first map replaces the discs of the start-up scene (``default_scene``: a stand-in world without a map)
 that are still as loaded.
 """
@@ -96,12 +96,14 @@ class MapMixin:
         """The PreparedMap of map ``m`` with ``discs`` on top: the held one while nothing it depends on changed."""
         extra = conv.discs_array(discs)
         allow = bool(self._cfg['allow_unknown'])
-        key = (extra.tobytes(), allow, float(self._cfg['robot_radius']), self._planner_gen)
+        resolution = float(self._cfg['resolution']) or None        # 0: the map's own
+        key = (extra.tobytes(), allow, float(self._cfg['robot_radius']), resolution, self._planner_gen)
         if self._prep is not None and self._prep_key[0] is m and self._prep_key[1:] == key:
             return self._prep
         self._prep_key = self._prep = None            # released before the next one is built
         effective = m if m.allow_unknown == allow else m.with_(allow_unknown=allow)
-        prep = self._planner.prepare_map(effective, robot_radius=self._cfg['robot_radius'], extra_discs=extra)
+        prep = self._planner.prepare_map(effective, robot_radius=self._cfg['robot_radius'], extra_discs=extra,
+                                         resolution=resolution)
         self._prep_key, self._prep = (m, *key), prep
         self._preparations += 1
         self.get_logger().info(f'map prepared in {prep.timings.get("total", 0.0):.0f} ms: {len(prep.discs)} discs '
@@ -162,6 +164,7 @@ class MapMixin:
         if prep is not None:
             out.update(map_discs=len(prep.discs) - len(prep.extra), prepare_ms=float(prep.timings.get('total', 0.0)),
                        graph=f'{prep.lattice.nx}x{prep.lattice.ny}',
+                       node_spacing=f'{prep.lattice.hx:.4g}x{prep.lattice.hy:.4g}',
                        field_stride_effective=self._map_field_stride(prep))
         return out
 

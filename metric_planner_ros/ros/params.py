@@ -82,6 +82,9 @@ PARAMETERS = {
     'allow_unknown': (False, _descriptor(
         "On a map: unknown cells (-1) are free for planning (Nav2's allow_unknown); false: they are blocked.",
         ParameterType.PARAMETER_BOOL)),
+    'resolution': (0.0, _descriptor(
+        "On a map: the planning lattice's spacing in metres (like a Nav2 costmap's resolution); 0 = the map's own "
+        'resolution. A change prepares the map again.', ParameterType.PARAMETER_DOUBLE, fp_range=(0.0, 100.0))),
     'max_map_cells': (2000 * 2000, _descriptor(
         'Most cells width * height of a map; a larger map is refused (over 1024 + max_map_cells bytes '
         'serialized: before it is deserialised).', ParameterType.PARAMETER_INTEGER,

@@ -225,6 +225,31 @@ def test_unknown_cells_are_blocked_unless_allow_unknown(make_harness):
     assert diag['success'] == 'true' and path_clear_of_cells(conv.path_from_msg(msg), m, 0.1, blocked=occupied_only)
 
 
+def test_resolution_in_metres_sets_the_lattice_and_prepares_the_map_again(make_harness, sandbox):
+    h = make_harness(namespace='/resolution', robot_radius=ROBOT, **FAST)
+    node = h.node
+    _, diag = h.send_map(sandbox)
+    own = [float(v) for v in diag['node_spacing'].split('x')]
+    pts = safe_points(sandbox, ROBOT + 0.1, 2, seed=5)
+    start, goal = pts[0], pts[1]
+    h.send_start(*start)
+    _, diag = h.send_goal(*goal)
+    assert diag['success'] == 'true', diag
+    prepared, n_plans = node.map_preparations, len(h.plans)
+    coarse = 4.0 * sandbox.resolution
+    assert h.set_params(resolution=coarse)[0].successful    # the worker prepares again and replans
+    wait_for(lambda: len(h.plans) > n_plans and diag_values(h.diags[-1])['source'] == 'parameters',
+             timeout=60, what='the replan after resolution')
+    diag = diag_values(h.diags[-1])
+    assert node.map_preparations == prepared + 1
+    spacing = [float(v) for v in diag['node_spacing'].split('x')]
+    # graph nodes lie every search_stride lattice points: 4x the lattice spacing, 4x the node spacing
+    assert all(abs(s / o - 4.0) < 0.1 for s, o in zip(spacing, own)), (spacing, own)
+    check_plan(conv.path_from_msg(h.plans[-1]), diag, start, goal, sandbox)
+    assert h.set_params(resolution=-0.1)[0].successful is False     # refused by its descriptor, nothing changes
+    assert node.map_preparations == prepared + 1
+
+
 def test_an_oversized_map_is_refused_before_deserialisation(make_harness, sandbox, monkeypatch):
     h = make_harness(namespace='/oversized', max_map_cells=10_000)
     node = h.node
