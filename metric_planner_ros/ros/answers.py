@@ -19,13 +19,16 @@ afterwards, once no newer input is pending (``_publish_field_when_idle``): a fie
 drawn is never built, and building one never delays the plan it belongs to. While inputs stream in, that field
 goes out at most every ``FIELD_MIN_PERIOD`` seconds: building and publishing 441 ellipses costs the worker
 ~20-30 ms, half of a 20 Hz period, and a message arriving meanwhile waits for it (bench/stream_load.py: the
-median latency halves without it). The newest scene's field is always published: by a one-shot timer in the
-worker's group when it is not yet time. Other answers (start-up, activation, a parameter change) publish their
+median latency halves without it). The newest scene's field is always published: when it is not yet time, a
+one-shot ``threading.Timer`` wakes the worker (its guard condition) then. Not an rclpy timer: a cancelled rclpy
+timer stays in the executor's wait set and makes the MultiThreadedExecutor spin (rcl reports it ready; seen
+here as a node that stopped answering ~/make_plan). Other answers (start-up, activation, a parameter change) publish their
 field at once. ``snapshot()`` reports the key of the field due (``_field_snapshot``), so a deferred field going
 out changes nothing a test compares.
 """
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -145,18 +148,24 @@ class AnswersMixin:
         than FIELD_MIN_PERIOD after the last one, arm the field timer (without an executor: at once)."""
         if not (self._field_due and self._active):
             return
-        if (self._field_sent + FIELD_MIN_PERIOD > time.monotonic() and self.executor is not None
-                and self._field_timer is not None):
-            if self._field_timer.is_canceled():
-                self._field_timer.reset()            # fires once, FIELD_MIN_PERIOD from now (_on_field_timer)
+        wait = self._field_sent + FIELD_MIN_PERIOD - time.monotonic()
+        if wait > 0 and self.executor is not None:
+            timer = self._field_timer
+            if timer is None or not timer.is_alive():
+                timer = self._field_timer = threading.Timer(wait, self._on_field_timer)
+                timer.daemon = True
+                timer.start()
             return
         self._field_due = False
         self._publish_field()
 
     def _on_field_timer(self) -> None:
-        """The field timer (worker group), one shot: the worker publishes the due field if it is idle."""
-        self._field_timer.cancel()
-        self._drain()
+        """The field timer's thread: wake the worker (it publishes the due field if it is idle then)."""
+        try:
+            if self.executor is not None and not self._gate.closed:
+                self._kick()
+        except Exception:  # noqa: BLE001 - ending meanwhile (node destroyed, context shut down): nothing to publish
+            pass
 
     def _field_snapshot(self):
         """The key of the field due, else of the last one built (snapshot(): a deferred field changes nothing)."""

@@ -75,7 +75,7 @@ class ManagedNode(LifecycleNode):
     def _destroy_interfaces(self) -> None:
         destroy = {'LifecyclePublisher': self.destroy_lifecycle_publisher, 'Publisher': self.destroy_publisher,
                    'Subscription': self.destroy_subscription, 'Service': self.destroy_service,
-                   'GuardCondition': self.destroy_guard_condition, 'Timer': self.destroy_timer}
+                   'GuardCondition': self.destroy_guard_condition}
         while self._interfaces:
             entity = self._interfaces.pop()
             destroy[type(entity).__name__](entity)

@@ -40,7 +40,7 @@ from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 
 from metric_planner_ros.ros import conversions as conv
-from metric_planner_ros.ros.answers import FIELD_MIN_PERIOD, AnswersMixin
+from metric_planner_ros.ros.answers import AnswersMixin
 from metric_planner_ros.ros.lifecycle import ManagedNode
 from metric_planner_ros.ros.map_planning import MapMixin
 from metric_planner_ros.ros.limits import (LIMIT_EXCEEDED, MARKER_ARRAY_OVERHEAD, MARKER_BYTES, MARKERS_PER_OBSTACLE,
@@ -151,9 +151,6 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
         add(self._create_map_subscription())      # raw, like obstacles; transient local, as map_server publishes
         add(self.create_service(GetPlan, '~/make_plan', self._on_make_plan, callback_group=self._service_group))
         self._wake = add(self.create_guard_condition(self._on_wake, callback_group=self._worker_group))
-        self._field_timer = add(self.create_timer(FIELD_MIN_PERIOD, self._on_field_timer_safe,
-                                                  callback_group=self._worker_group))
-        self._field_timer.cancel()
 
     def _activate(self) -> None:
         with self._lock:
@@ -179,7 +176,7 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
             self._field_key = self._field_msg = None
             self._release_maps()
             self._reset_replanning()
-            self._field_due, self._field_timer = False, None     # the timer is destroyed with the interfaces
+            self._field_due = False                            # a field timer still running finds nothing due
 
     # ------------------------------------------------------------------ limits and revisions
     def _graph_size(self, grid_size: int) -> int:
@@ -250,10 +247,6 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
     @never_raises
     def _on_wake(self) -> None:
         self._drain()
-
-    @never_raises
-    def _on_field_timer_safe(self) -> None:
-        self._on_field_timer()
 
     def _drain(self) -> None:
         """The planning worker: plan the newest pending state until there is none (one at a time)."""

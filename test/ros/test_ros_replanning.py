@@ -21,11 +21,12 @@ MOVING_RADIUS = 0.3           # crossing_scenes: the moving disc (the static one
 
 
 def own_answers(h, n_plans, n_diags, source):
-    """(diagnostics values, path) of the node's answers on ``plan`` since the marks, paired by ``plan_stamp``."""
+    """(diagnostics values, path) of the node's answers on ``plan`` since the marks, paired by ``plan_stamp``
+    (a diagnostics whose plan has not arrived yet is left out: the two are on different topics)."""
     by_stamp = {p.header.stamp.sec * 1_000_000_000 + p.header.stamp.nanosec: p for p in h.plans[n_plans:]}
     out = []
     for d in map(diag_values, h.diags[n_diags:]):
-        if d['source'] == source:
+        if d['source'] == source and int(d['plan_stamp']) in by_stamp:
             out.append((d, conv.path_from_msg(by_stamp[int(d['plan_stamp'])])))
     return out
 
