@@ -256,7 +256,7 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
                 rss.append(_rss_kib(proc.pid))
                 stop.wait(0.5)
 
-        cpu0, wall0 = _cpu_seconds(proc.pid), time.monotonic()
+        cpu0, wall0, own0 = _cpu_seconds(proc.pid), time.monotonic(), time.process_time()
         threads = [threading.Thread(target=f, daemon=True) for f in (query, sample)]
         for t in threads:
             t.start()
@@ -266,6 +266,7 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
             t.join(timeout=10)
         wall = time.monotonic() - wall0
         cpu = _cpu_seconds(proc.pid) - cpu0
+        own = time.process_time() - own0              # this process: the stream's publisher and its clients
         settle = time.monotonic() + 10                     # the last answers
         while time.monotonic() < settle and not (all(c['ms'] is not None for c in calls)
                                                  and _last_input_planned(diags, lock, discs_by_stamp)):
@@ -320,7 +321,8 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
             'colliding_plans': stream_figs['colliding'],
             'min_clearance_m': round(stream_figs['min_clearance'], 4),
             'class_changes': stream_figs['class_changes'], 'homotopy': stream_figs['homotopy'],
-            'cpu': {'node_cpu_s': round(cpu, 2), 'fraction_of_one_core': round(cpu / wall, 3)},
+            'cpu': {'node_cpu_s': round(cpu, 2), 'fraction_of_one_core': round(cpu / wall, 3),
+                    'bench_client_fraction_of_one_core': round(own / wall, 3)},
             'rss_mib': {'start': round(rss[0] / 1024, 1), 'end': round(rss[-1] / 1024, 1),
                         'max': round(max(rss) / 1024, 1), 'growth': round((rss[-1] - rss[0]) / 1024, 1)},
             'make_plan': {'calls': len(calls), 'answered': len(answered), 'no_answer': len(calls) - len(answered),
