@@ -328,6 +328,9 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
             'make_plan': {'calls': len(calls), 'answered': len(answered), 'no_answer': len(calls) - len(answered),
                           'empty_plans': len(empty), 'empty_reasons': mp_reasons,
                           'round_trip_ms': percentiles([c['ms'] for c in answered]),
+                          'in_node_ms': percentiles([float(d['latency_ms']) for d in mp_diag.values()]),
+                          'planning_ms': percentiles([float(d['time_wall_ms']) for d in mp_diag.values()
+                                                      if 'time_wall_ms' in d]),
                           'checked_against_their_revision': mp_checked, 'colliding': mp_colliding},
             'node_alive_at_end': alive,
         }
@@ -386,6 +389,9 @@ def markdown(figs: dict, command: str, machine: dict) -> str:
         f'| node RSS start / end / max | {rss["start"]} / {rss["end"]} / {rss["max"]} MiB (growth {rss["growth"]}) | |',
         f'| `~/make_plan` round trip p50 / p99 / max | {mp["round_trip_ms"]["p50"]} / {mp["round_trip_ms"]["p99"]} / '
         f'{mp["round_trip_ms"]["max"]} ms ({mp["calls"]} calls) | |',
+        f'| `~/make_plan` in the node (request received → answer), p50 / p99; of it planning p50 / p99 | '
+        f'{mp["in_node_ms"]["p50"]} / {mp["in_node_ms"]["p99"]} ms; {mp["planning_ms"]["p50"]} / '
+        f'{mp["planning_ms"]["p99"]} ms | |\n'
         f'| `~/make_plan` failures (no answer, empty plan), colliding | {mp["no_answer"]}, {mp["empty_plans"]} '
         f'{mp["empty_reasons"] or ""}, {mp["colliding"]} of {mp["checked_against_their_revision"]} | |',
         f'| errors in the node log | {figs["node_errors_logged"]} | |', '',

@@ -52,6 +52,7 @@ from metric_planner_ros.ros.replanning import ReplanningMixin
 from metric_planner_ros.ros.revisions import RevisionLog, SceneRecord
 from metric_planner_ros.ros.safety import Rejected, never_raises
 from metric_planner_ros.ros.shutdown import run_node
+from metric_planner_ros.ros.turns import Turns
 from metric_planner_ros.ros.stream import Inbox, InputState, input_stamp_ns, inside_map, map_identity
 
 NODE_NAME = 'metric_planner'
@@ -78,6 +79,7 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self._lock = threading.RLock()             # the planner and the committed state: every plan holds it
+        self._turns = Turns(self._lock)            # a waiting ~/make_plan goes before the worker's next plan
         self._param_problems = declare_all(self)   # overrides the descriptors refused: configure fails on them
         self._cfg = self._planner = None
         self._budget = PlanBudget()                # limits, plan-time estimate, mirror of the planner's cache
@@ -251,6 +253,7 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
     def _drain(self) -> None:
         """The planning worker: plan the newest pending state until there is none (one at a time)."""
         while not self._gate.closed:
+            self._turns.let_requests_go_first()
             with self._lock:
                 if not self._active:
                     return                           # kept pending: activation plans it
@@ -387,7 +390,7 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
         # state change takes, so an answer never mixes two scene revisions.
         received = self._now_ns()
         path = np.zeros((0, 2))
-        with self._lock:
+        with self._turns.request():
             frame = self._cfg['global_frame'] if self._cfg else ''
             if not self._active:
                 self.get_logger().warning(f'make_plan refused: INACTIVE (the node is {self.lifecycle_state}; '

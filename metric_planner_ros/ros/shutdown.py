@@ -20,6 +20,11 @@ from metric_planner_ros.ros.safety import spin_resilient
 
 DRAIN_TIMEOUT = 10.0        # seconds to wait for in-flight callbacks (a plan is bounded by max_planning_time)
 
+# The GIL's switch interval in the node (Python's default 5 ms). The planning worker calls many short compiled
+# kernels that release the GIL; each time it must win the GIL back from the executor's spinning threads, which
+# hold it for a whole interval: a 5 ms plan took 100-400 ms in the node under a 20 Hz stream (bench/stream_load).
+SWITCH_INTERVAL = 0.0002
+
 
 class CallbackGate:
     """Counts the callbacks in flight; once closed, lets none in."""
@@ -62,6 +67,7 @@ def run_node(factory, args=None, num_threads: int = 4) -> int:
     rclpy is shut down.
     """
     rclpy.init(args=args)
+    sys.setswitchinterval(SWITCH_INTERVAL)
     node = executor = None
     code = 0
     try:

@@ -22,6 +22,8 @@ if _ROS_TESTS not in sys.path:
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
 
+from metric_planner_ros.ros.shutdown import SWITCH_INTERVAL  # noqa: E402
+
 import fuzz_profiles  # noqa: E402,F401 - registers the hypothesis profiles
 
 
@@ -33,6 +35,7 @@ def pytest_configure(config):
 @pytest.fixture(scope='module')
 def ros():
     """rclpy for one module (reuses a context someone else opened, and then leaves it open)."""
+    sys.setswitchinterval(SWITCH_INTERVAL)     # as the node's executable runs (ros/shutdown.py)
     owned = not rclpy.ok()
     if owned:
         rclpy.init()

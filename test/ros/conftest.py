@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
@@ -9,11 +10,13 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
 
+from metric_planner_ros.ros.shutdown import SWITCH_INTERVAL  # noqa: E402
 from ros_harness import FAST, Harness  # noqa: E402
 
 
 @pytest.fixture(scope='session')
 def ros():
+    sys.setswitchinterval(SWITCH_INTERVAL)     # as the node's executable runs (ros/shutdown.py)
     rclpy.init()
     yield
     rclpy.try_shutdown()
