@@ -190,6 +190,8 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
     tmp = tempfile.mkdtemp(prefix='stream_load_')
     node_log = os.path.join(tmp, 'node.log')
     proc, log_file = _node(_scene_file(tmp, stream.scene()), grid, switch_margin, node_log, field_stride)
+    from metric_planner_ros.ros.shutdown import SWITCH_INTERVAL
+    sys.setswitchinterval(SWITCH_INTERVAL)     # this process is a ROS client too: as the node (ros/shutdown.py)
     rclpy.init()
     client_node = rclpy.create_node('bench_stream_load')
     executor = MultiThreadedExecutor(num_threads=4)
