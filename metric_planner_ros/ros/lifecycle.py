@@ -49,6 +49,7 @@ class ManagedNode(LifecycleNode):
         super().__init__(node_name, **kwargs)
         self._gate = CallbackGate()
         self._interfaces: list = []
+        self.interfaces_destroyed = 0                # entities destroyed by cleanup or shutdown so far
         self._transition_error = ''
         self.declare_parameter(*AUTOSTART)
 
@@ -78,6 +79,7 @@ class ManagedNode(LifecycleNode):
                    'GuardCondition': self.destroy_guard_condition}
         while self._interfaces:
             entity = self._interfaces.pop()
+            self.interfaces_destroyed += 1          # see safety.teardown_race
             destroy[type(entity).__name__](entity)
 
     # ------------------------------------------------------------------ transitions

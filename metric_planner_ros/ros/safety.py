@@ -108,4 +108,15 @@ def spin_resilient(executor, node) -> None:
         except Exception as e:  # noqa: BLE001 - keep serving
             if not node.context.ok():    # the context was shut down under the executor (SIGTERM): the end
                 return
+            if teardown_race(node, e):
+                node.get_logger().debug(f'executor: {e} (an entity the node destroyed; still spinning)')
+                continue
             node.get_logger().error(f'executor: {type(e).__name__}: {e}; still spinning')
+
+
+def teardown_race(node, e: Exception) -> bool:
+    """rclpy's race, not an error: a lifecycle cleanup or shutdown destroyed publishers and subscriptions (in a
+    transition callback) while the executor's thread was adding their QoS event handlers to its wait set, which
+    then raises InvalidHandle "destruction was requested" and ends ``spin()`` (seen in 1 of ~750 test runs)."""
+    return (type(e).__name__ == 'InvalidHandle' and 'destruction was requested' in str(e)
+            and getattr(node, 'interfaces_destroyed', 0) > 0)

@@ -33,6 +33,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from metric_planner_ros.ros import conversions as conv  # noqa: E402
 from metric_planner_ros.ros.map_planning import MAP_QOS  # noqa: E402
 from metric_planner_ros.ros.node import MetricPlannerNode  # noqa: E402
+from metric_planner_ros.ros.safety import spin_resilient  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 TIMEOUT = 20.0
@@ -99,7 +100,8 @@ class Harness:
         self.executor = MultiThreadedExecutor(num_threads=4)
         self.executor.add_node(self.node)
         self.executor.add_node(self.probe)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        # spun as the node's executable spins it (ros/safety.spin_resilient)
+        self.thread = threading.Thread(target=spin_resilient, args=(self.executor, self.node), daemon=True)
         self.thread.start()
         for pub in (self.pub_obstacles, self.pub_goal, self.pub_start):
             wait_for(lambda: pub.get_subscription_count() > 0, what=f'{pub.topic_name} to match')
