@@ -44,7 +44,7 @@ from scipy.sparse.csgraph import dijkstra
 from . import machine
 from .map_geometry import OFFSETS_8, DenseChecker, _point_distance, centre_clearance, chain, grid_graph, \
     reference_graph
-from .maps_report import SECTION, render, summaries, update_doc  # noqa: F401 - SECTION: the section's heading
+from .maps_report import render, summaries, update_doc
 from .measure import median
 
 REPO = Path(__file__).resolve().parents[1]

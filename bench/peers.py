@@ -209,8 +209,7 @@ def ompl_plan(scene, planner: str, budget_s: float, simplify: bool = False,
     "RRTConnect" (returns the first path; with ``simplify`` the path is shortcut and smoothed).
     Validity checking resolution ``resolution`` (fraction of the space's extent) along motions.
     """
-    ob, og, ou = _ompl()
-    xmin, xmax, ymin, ymax = scene.bounds
+    _, og, _ = _ompl()
     discs = [tuple(map(float, row)) for row in np.asarray(scene.obstacles, float).reshape(-1, 3)]
     sq = [(x, y, r * r) for x, y, r in discs]
 

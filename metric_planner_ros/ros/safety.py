@@ -10,6 +10,7 @@ import rclpy
 from nav_msgs.msg import Path as PathMsg
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException
 
 
@@ -118,5 +119,5 @@ def teardown_race(node, e: Exception) -> bool:
     """rclpy's race, not an error: a lifecycle cleanup or shutdown destroyed publishers and subscriptions (in a
     transition callback) while the executor's thread was adding their QoS event handlers to its wait set, which
     then raises InvalidHandle "destruction was requested" and ends ``spin()`` (seen in 1 of ~750 test runs)."""
-    return (type(e).__name__ == 'InvalidHandle' and 'destruction was requested' in str(e)
+    return (isinstance(e, InvalidHandle) and 'destruction was requested' in str(e)
             and getattr(node, 'interfaces_destroyed', 0) > 0)

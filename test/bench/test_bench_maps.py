@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from bench.map_geometry import DenseChecker, centre_clearance, reference_graph  # noqa: E402
-from bench.maps import SECTION  # noqa: E402
+from bench.maps_report import SECTION  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -3,11 +3,9 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+from rclpy.exceptions import InvalidHandle
+
 from metric_planner_ros.ros.safety import teardown_race
-
-
-class InvalidHandle(Exception):
-    """Stands in for rclpy._rclpy_pybind11.InvalidHandle (matched by name, as rclpy does not export it)."""
 
 
 def test_only_a_destroyed_entity_after_the_node_destroyed_some_is_the_race():
