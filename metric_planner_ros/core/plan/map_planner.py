@@ -41,6 +41,7 @@ from .collision import guarded_edges
 from .graph import edge_costs, update_edge_costs
 from ..blas import single_threaded_blas
 from .lattice import OFFSETS_8, OFFSETS_16, Lattice, graph_shape
+from .planner import _dedupe
 from .map_collision import graph_components, polyline_clearance as grid_polyline_clearance, raster_guarded_edges, \
     unsafe_cells
 from .result import PlanResult, failed
@@ -63,6 +64,7 @@ class PreparedMap:
     robot_radius: float
     discs: np.ndarray                 # (N, 3) the network's keypoints: the cover of the blocked cells + extra discs
     extra: np.ndarray                 # (M, 3) the extra discs alone (checked exactly like the cells)
+    extra_inflated: np.ndarray        # (M, 3) the same grown by robot_radius (the guard and every clearance)
     grid: GridGeometry
     unsafe: np.ndarray
     lattice: Lattice
@@ -140,12 +142,12 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
     unsafe[i0:i1, j0:j1] = unsafe_cells(sub, res, r + planner.guard_margin)
     lat = _lattice(planner, m, resolution, (ox + j0 * res, ox + j1 * res, oy + i0 * res, oy + i1 * res))
     cfg = planner.model.cfg
-    prep = PreparedMap(m, r, discs, extra, grid, unsafe, lat,
+    prep = PreparedMap(m, r, discs, extra, inflate(extra, r), grid, unsafe, lat,
                        planner.compiled and cfg.features == "local" and cfg.goal == "local")
     if planner.guard:
         prep.removed = raster_guarded_edges(lat, unsafe, m.resolution, m.origin[:2])
         if extra.size:
-            prep.removed |= guarded_edges(lat, inflate(extra, r), planner.guard_margin)
+            prep.removed |= guarded_edges(lat, prep.extra_inflated, planner.guard_margin)
     else:                                            # metric only: the learned metric alone keeps the path out
         prep.removed = np.zeros((lat.size, len(lat.offsets)), dtype=bool)
     prep.components = graph_components(lat, prep.removed)
@@ -156,7 +158,7 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
         K = tab.K - 1
         prep.obstacles = SceneTables(tab.wg[:K], tab.wo[:K], tab.hp[:K], tab.cg[:K], tab.co[:K], tab.blend[:K],
                                      tab.keypoints[:K], tab.goal)
-        perm, ranges, pts = lat.tiles(True, TILE)
+        _, ranges, pts = lat.tiles(True, TILE)
         starts, ends = (np.array(v, dtype=np.int64) for v in zip(*ranges))
         prep.tile_ranges = (starts, ends)
         prep.tile_box = (np.minimum.reduceat(pts, starts, axis=0), np.maximum.reduceat(pts, starts, axis=0))
@@ -194,7 +196,7 @@ def _obstacle_field(planner, prep: PreparedMap, pts: np.ndarray, ranges):
     hc = np.zeros((3, P), np.float32)
     live = np.zeros(len(ranges), bool)
     need = _safe_points(prep, prep.lattice)[perm] if planner.guard else np.ones(P, dtype=bool)
-    starts = np.array([a for a, _ in ranges])
+    starts = prep.tile_ranges[0]
     counts = np.add.reduceat(need, starts)
     if prep.obstacles.K and need.any():
         tiles = np.flatnonzero(counts)
@@ -257,7 +259,7 @@ class _GoalTerm:
 
     def __init__(self, planner, prep: PreparedMap, tab: SceneTables):
         lat = prep.lattice
-        perm, ranges, pts = lat.tiles(True, TILE)
+        perm, _, pts = lat.tiles(True, TILE)
         self.prep, self.saved = prep, []
         goal = tab.goal
         reach = tab.reach if tab.reach > 0 else math.inf
@@ -408,7 +410,7 @@ def _clearance(prep: PreparedMap, path: np.ndarray) -> float:
     the value of ``world.grid_geometry``) and to the extra discs, minus the robot radius."""
     c = grid_polyline_clearance(prep.grid, path, prep.robot_radius)
     if len(prep.extra):
-        c = min(c, polyline_clearance(path, inflate(prep.extra, prep.robot_radius)))
+        c = min(c, polyline_clearance(path, prep.extra_inflated))
     return c
 
 
@@ -460,7 +462,7 @@ def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float)
             if math.isfinite(dist[s_node]):
                 chain = node_chain(pred, s_node, t_node)
                 grid_path = np.vstack([start, lat.nodes[chain], goal])
-                grid_path = grid_path[np.r_[True, np.any(np.abs(np.diff(grid_path, axis=0)) > 1e-12, axis=1)]]
+                grid_path = _dedupe(grid_path)
         t2 = time.perf_counter()
         timings["search"] = (t2 - t1) * 1e3
         if grid_path is None:
