@@ -38,6 +38,7 @@ from metric_planner_ros.core import Scene
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.limits import LIMIT_EXCEEDED
 from metric_planner_ros.ros.safety import Rejected
+from metric_planner_ros.ros.stream import stamp_to_ns
 
 FIELD_MIN_PERIOD = 0.25      # seconds between two metric_field messages of the plans of a busy stream
 
@@ -105,13 +106,13 @@ class AnswersMixin:
         now = self.get_clock().now()
         extra = {'scene_revision': self._revision, 'obstacles': len(self._discs),
                  'time_limit_ms': limit_ms, 'time_limit_exceeded': over, 'skipped_revisions': int(skipped),
-                 'latency_ms': max(0.0, (now.nanoseconds - (now.nanoseconds if stamp_ns is None else stamp_ns)) / 1e6)}
+                 'latency_ms': 0.0 if stamp_ns is None else max(0.0, (now.nanoseconds - stamp_ns) / 1e6)}
         if stamp_ns is not None:
             extra['input_stamp'] = int(stamp_ns)
         if seq is not None:
             extra['input_seq'], extra['inputs_accepted'] = seq
         if plan_stamp is not None:
-            extra['plan_stamp'] = int(plan_stamp.sec) * 1_000_000_000 + int(plan_stamp.nanosec)
+            extra['plan_stamp'] = stamp_to_ns(plan_stamp)
         if estimate is not None:
             extra['estimated_ms'] = 1e3 * estimate
         extra.update(getattr(result, 'extra_diagnostics', None) or {})

@@ -78,12 +78,23 @@ class MapMixin:
         self._take_map(msg, self._now_ns())
 
     def _take_map(self, msg: OccupancyGrid, received: int) -> None:
-        def update(head, cfg):
+        def convert(cfg):
+            """(map, its description) or a refusal (reason, message): the costly part (~35 ms for 2000 x 2000)."""
             try:
                 m = conv.occupancy_grid_to_map(msg, cfg['global_frame'], cfg['max_map_cells'])
             except conv.InputError as e:
                 return e.reason, f'map rejected: {e}'
-            self.get_logger().info(f'map: {describe_map(m)}')
+            return m, describe_map(m)
+
+        seen = self._cfg
+        converted = None if seen is None else convert(seen)    # outside the inbox lock: the worker takes it
+
+        def update(head, cfg):
+            out = converted if cfg is seen else convert(cfg)    # a parameter changed meanwhile: convert again
+            if isinstance(out[0], str):
+                return out
+            m, description = out
+            self.get_logger().info(f'map: {description}')
             discs = head.discs       # the first map replaces the start-up scene's discs (not those of 'obstacles')
             if head.map is None:
                 discs = {k: v for k, v in discs.items() if self._scene_discs.get(k) != v}

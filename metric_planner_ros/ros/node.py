@@ -39,6 +39,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 
+from metric_planner_ros.core.plan.lattice import graph_side
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.answers import AnswersMixin
 from metric_planner_ros.ros.lifecycle import ManagedNode
@@ -67,8 +68,7 @@ INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 def graph_size(planner, grid_size: int) -> int:
     """Nodes per side of the planner's search graph for ``grid_size`` (the time estimate's unit)."""
-    stride = getattr(planner, 'search_stride', 1)
-    return int(grid_size) if stride == 1 else (int(grid_size) + 2) // 2
+    return graph_side(int(grid_size), getattr(planner, 'search_stride', 1))
 
 
 class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixin, ManagedNode):
