@@ -218,8 +218,9 @@ def _plan_row(r, ms: float, check: dict) -> dict:
             "check": check}
 
 
-def run_map(spec: MapSpec, planner, avail: dict, cfg, log) -> dict:
-    m = spec.build()
+def run_map(spec: MapSpec, planner, avail: dict, cfg, log, m=None) -> dict:
+    """Every figure of one map (``m``: the map, when the caller has built it already)."""
+    m = spec.build() if m is None else m
     res, r = m.resolution, cfg.robot_radius
     t0 = time.perf_counter()
     cc = centre_clearance(m.blocked, res, r + 4 * res)
@@ -337,6 +338,7 @@ def run(cfg: Config, log=print) -> dict:
         specs = [s for s in specs if cfg.only in s.name]
     for i, spec in enumerate(specs):
         log(f"[{i + 1}/{len(specs)}] {spec.name} ...")
+        m = None
         if not reusable:
             m = spec.build()
             if m.width * m.height > cfg.max_cells_goal_dependent:
@@ -345,7 +347,7 @@ def run(cfg: Config, log=print) -> dict:
                 res["skipped"].append(note)
                 log("  skipped: " + note)
                 continue
-        res["maps"].append(run_map(spec, planner, avail, cfg, log))
+        res["maps"].append(run_map(spec, planner, avail, cfg, log, m))
     res["summary"] = summaries(res["maps"])
     res["wall_s"] = time.perf_counter() - t_start
     res["load_average_at_end"] = [round(x, 2) for x in os.getloadavg()]

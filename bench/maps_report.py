@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 from .measure import median, p90
+from .report import section_span
 
 SECTION = "## Real maps (issue 12)"
 NAV2 = "https://docs.nav2.org/configuration/packages/configuring-smac-planner.html"
@@ -290,8 +291,7 @@ def update_doc(doc: Path, section: str) -> None:
     text = doc.read_text() if doc.is_file() else ""
     lines = text.splitlines()
     try:
-        a = lines.index(SECTION)
-        b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        a, b = section_span(lines, SECTION)
         lines[a:b] = section.rstrip().splitlines() + ([""] if b < len(lines) else [])
         new = "\n".join(lines) + "\n"
     except ValueError:

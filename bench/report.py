@@ -230,6 +230,13 @@ def _before_after(res, before) -> list[str]:
 KEPT = ("## Real maps (issue 12)", "## Incremental field (issue 13)", "## Moving obstacles at 20 Hz (issue 13)")
 
 
+def section_span(lines: list[str], head: str) -> tuple[int, int]:
+    """(first, end) line indices of the level-2 section ``head`` in ``lines``: up to the next level-2 heading
+    (ValueError when the heading is not there)."""
+    a = lines.index(head)
+    return a, next((i for i in range(a + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+
+
 def _kept_sections(page: Path) -> list[str]:
     """The KEPT sections of the page as it is (each up to the next level-2 heading), so that regenerating the
     page keeps them."""
@@ -238,8 +245,7 @@ def _kept_sections(page: Path) -> list[str]:
     lines, out = page.read_text().splitlines(), []
     for head in KEPT:
         if head in lines:
-            a = lines.index(head)
-            b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+            a, b = section_span(lines, head)
             out += lines[a:b] + ([""] if lines[b - 1:b] != [""] else [])
     return out
 

@@ -79,16 +79,13 @@ def make_plan_request_points(i: int) -> tuple[tuple, tuple]:
     return (-1.3, round(-1.3 + 0.0021 * k, 4)), (1.3, round(1.3 - 0.0021 * k, 4))
 
 
-def stamp_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def pair_plans(diags: list[dict], plans: list) -> tuple[list, int]:
     """The node's answers on ``plan`` as (diagnostics values, path (N, 2)) pairs, matched by ``plan_stamp``;
     ``diags`` are diagnostics values dicts, ``plans`` nav_msgs/Path messages. Returns (pairs, unpaired
     diagnostics of answers that were published on ``plan``)."""
     from metric_planner_ros.ros import conversions as conv
-    by_stamp = {stamp_ns(p.header.stamp): p for p in plans}
+    from metric_planner_ros.ros.stream import stamp_to_ns
+    by_stamp = {stamp_to_ns(p.header.stamp): p for p in plans}
     pairs, unpaired = [], 0
     for d in diags:
         if 'plan_stamp' not in d:

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from ..world.geometry import segment_point_distance
 from .homotopy import same_class
 from .result import PlanResult
 
@@ -63,10 +64,7 @@ class ConsistentPlanner:
         prev = self.previous
         if prev is None or len(prev) < 2 or np.linalg.norm(prev[-1] - goal) > 1e-9:
             return None
-        a, b = prev[:-1], prev[1:]
-        ab = b - a
-        t = np.clip(np.einsum("ij,ij->i", start - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
-        dist = np.linalg.norm(a + t[:, None] * ab - start, axis=1)
+        dist = segment_point_distance(prev[:-1], prev[1:], start)
         k = int(np.argmin(dist))
         if dist[k] > self.reuse_radius:
             return None
