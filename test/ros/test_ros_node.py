@@ -66,7 +66,9 @@ def test_published_obstacles_and_goal_reach_a_late_joiner(harness):
         d = np.array([b.pose.position.x - a.pose.position.x, b.pose.position.y - a.pose.position.y])
         assert np.dot([math.cos(yaw), math.sin(yaw)], d / np.linalg.norm(d)) > 0.999
     check_field(got['metric_field'], 11 * 11)
-    assert harness.fields[-1] == got['metric_field']
+    # the latched field is the last one the node published: the harness receives it too (the field of a
+    # streamed input goes out once no input is pending, so it may still be on its way here)
+    wait_for(lambda: harness.fields and harness.fields[-1] == got['metric_field'], what='the latched field')
 
 
 def test_marker_array_add_delete_deleteall_and_ignored_types(harness):
