@@ -57,6 +57,10 @@ def test_published_obstacles_and_goal_reach_a_late_joiner(harness):
     plan, diag = harness.send_start(-1.2, -0.4)
     assert diag['success'] == 'true'
     np.testing.assert_allclose(harness.node.state()[0], discs[np.argsort([0, 1, 2])])
+    # the field of a streamed input goes out once no input is pending (at most every 0.25 s): let it go first
+    wait_for(lambda: not harness.node._field_due, what="the last plan's metric_field")
+    with harness.node._lock:                     # ... and its publication (the worker publishes holding the lock)
+        pass
     got = late_join({'plan': PathMsg, 'metric_field': MarkerArray})
     path = conv.path_from_msg(got['plan'])
     assert_plan(path, [-1.2, -0.4], [1.2, 0.9], discs)
@@ -66,8 +70,7 @@ def test_published_obstacles_and_goal_reach_a_late_joiner(harness):
         d = np.array([b.pose.position.x - a.pose.position.x, b.pose.position.y - a.pose.position.y])
         assert np.dot([math.cos(yaw), math.sin(yaw)], d / np.linalg.norm(d)) > 0.999
     check_field(got['metric_field'], 11 * 11)
-    # the latched field is the last one the node published: the harness receives it too (the field of a
-    # streamed input goes out once no input is pending, so it may still be on its way here)
+    # the latched field is the last one the node published (the harness's copy may still be on its way)
     wait_for(lambda: harness.fields and harness.fields[-1] == got['metric_field'], what='the latched field')
 
 
