@@ -81,11 +81,9 @@ def make_plan_request_points(i: int) -> tuple[tuple, tuple]:
 
 def pair_plans(diags: list[dict], plans: list) -> tuple[list, int]:
     """The node's answers on ``plan`` as (diagnostics values, path (N, 2)) pairs, matched by ``plan_stamp``;
-    ``diags`` are diagnostics values dicts, ``plans`` nav_msgs/Path messages. Returns (pairs, unpaired
-    diagnostics of answers that were published on ``plan``)."""
-    from metric_planner_ros.ros import conversions as conv
-    from metric_planner_ros.ros.stream import stamp_to_ns
-    by_stamp = {stamp_to_ns(p.header.stamp): p for p in plans}
+    ``diags`` are diagnostics values dicts, ``plans`` nav_msgs/Path messages or their ``plan_record``s. Returns
+    (pairs, unpaired diagnostics of answers that were published on ``plan``)."""
+    by_stamp = dict(p if isinstance(p, tuple) else plan_record(p) for p in plans)
     pairs, unpaired = [], 0
     for d in diags:
         if 'plan_stamp' not in d:
@@ -94,8 +92,17 @@ def pair_plans(diags: list[dict], plans: list) -> tuple[list, int]:
         if p is None:
             unpaired += 1
         else:
-            pairs.append((d, conv.path_from_msg(p)))
+            pairs.append((d, p))
     return pairs, unpaired
+
+
+def plan_record(msg) -> tuple[int, np.ndarray]:
+    """A nav_msgs/Path as (header stamp ns, waypoints (N, 2)): what the load client keeps of each plan, so that it
+    does not hold ~60 pose messages per plan (a growing heap makes its own full garbage collections slower and
+    slower: 65 ms after 30 s, delaying the stream it publishes)."""
+    from metric_planner_ros.ros import conversions as conv
+    from metric_planner_ros.ros.stream import stamp_to_ns
+    return stamp_to_ns(msg.header.stamp), conv.path_from_msg(msg)
 
 
 def check_stream(pairs: list, discs_by_stamp: dict) -> dict:
@@ -187,7 +194,7 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
     tmp = tempfile.mkdtemp(prefix='stream_load_')
     node_log = os.path.join(tmp, 'node.log')
     proc, log_file = _node(_scene_file(tmp, stream.scene()), grid, switch_margin, node_log, field_stride)
-    from metric_planner_ros.ros.shutdown import SWITCH_INTERVAL
+    from metric_planner_ros.ros.shutdown import SWITCH_INTERVAL, freeze_startup_objects
     sys.setswitchinterval(SWITCH_INTERVAL)     # this process is a ROS client too: as the node (ros/shutdown.py)
     rclpy.init()
     client_node = rclpy.create_node('bench_stream_load')
@@ -201,7 +208,7 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
         def on_diag(msg):
             with lock:
                 diags.append({kv.key: kv.value for kv in msg.status[0].values})
-        client_node.create_subscription(PathMsg, 'plan', plans.append, hist)
+        client_node.create_subscription(PathMsg, 'plan', lambda msg: plans.append(plan_record(msg)), hist)
         client_node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, 1000)
         pub = client_node.create_publisher(MarkerArray, 'obstacles', QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
@@ -217,6 +224,8 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
             f'{plan_rate:g} Hz for {duration:g} s (grid {grid}, switch_margin {switch_margin})')
 
         discs_by_stamp: dict[int, np.ndarray] = {}
+        publish_ms: list[float] = []        # this process: from a message's stamp to the return of its publish()
+        freeze_startup_objects()             # as the node does: no full collection pauses this client either
         calls: list[dict] = []
         rss = [_rss_kib(proc.pid)]
         stop = threading.Event()
@@ -229,6 +238,7 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
                 stamp = client_node.get_clock().now()
                 discs_by_stamp[stamp.nanoseconds] = scene
                 pub.publish(conv.discs_to_marker_array(scene, 'map', stamp.to_msg(), ns='load'))
+                publish_ms.append((client_node.get_clock().now().nanoseconds - stamp.nanoseconds) / 1e6)
                 pause = t0 + (k + 1) / rate - time.monotonic()
                 if pause > 0:
                     time.sleep(pause)
@@ -314,6 +324,7 @@ def run(duration: float = 60.0, discs: int = 20, rate: float = 20.0, plan_rate: 
                                'plan_ms': round(stream_figs['plan_ms'][i], 1)}
                               for i in np.argsort(stream_figs['latency_ms'])[::-1][:5]],
             'latency_minus_plan_ms': percentiles(stream_figs['wait_ms']),
+            'publisher_stamp_to_sent_ms': percentiles(publish_ms),
             'stale_plans': stream_figs['stale'],
             'plans_on_an_older_input_than_a_previous_plan': stream_figs['older_than_a_previous_plan'],
             'plans_of_an_unknown_input': stream_figs['unknown_input'],

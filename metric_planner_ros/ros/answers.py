@@ -17,10 +17,10 @@ inputs_accepted``); ``homotopy`` and ``field_update`` (replanning.py).
 The node's own plans of stream inputs publish ``diagnostics`` and ``plan`` first and the ``metric_field``
 afterwards, once no newer input is pending (``_publish_field_when_idle``): a field superseded before it was
 drawn is never built, and building one never delays the plan it belongs to. While inputs stream in, that field
-goes out at most every ``FIELD_MIN_PERIOD`` seconds: building and publishing 441 ellipses costs the worker
-~20-30 ms, half of a 20 Hz period, and a message arriving meanwhile waits for it (bench/stream_load.py: the
-median latency halves without it). The newest scene's field is always published: when it is not yet time, a
-one-shot ``threading.Timer`` wakes the worker (its guard condition) then. Not an rclpy timer: a cancelled rclpy
+goes out at most every ``FIELD_MIN_PERIOD`` seconds: computing the field and writing its 441 ellipses as
+serialized bytes (field_markers.py) costs the worker ~2-3 ms (as Marker objects it was ~20-30 ms, half of a 20 Hz
+period, and a message arriving meanwhile waited for it). The newest scene's field is always published: when it is
+not yet time, a one-shot ``threading.Timer`` wakes the worker (worker.py) then. Not an rclpy timer: a cancelled rclpy
 timer stays in the executor's wait set and makes the MultiThreadedExecutor spin (rcl reports it ready; seen
 here as a node that stopped answering ~/make_plan). Other answers (start-up, activation, a parameter change) publish their
 field at once. ``snapshot()`` reports the key of the field due (``_field_snapshot``), so a deferred field going
@@ -197,14 +197,15 @@ class AnswersMixin:
         self._field_pub.publish(self._field_msg)
         self._field_sent = time.monotonic()
 
-    def _field_message(self, stamp) -> MarkerArray:
+    def _field_message(self, stamp) -> bytes:
+        """The committed scene's metric field, serialized (a MarkerArray; field_markers.py)."""
         if self._map is not None:
             return self._map_field_message(stamp)
         cfg = self._cfg
         scene = self._base_scene(self._discs).with_(goal=self._goal)
         xs, ys = conv.field_lattice(cfg['bounds'], cfg['grid_size'], cfg['field_stride'])
-        return conv.metric_field_to_marker_array(xs, ys, self._planner.metric_field(scene, xs, ys),
-                                                 cfg['global_frame'], stamp)
+        return conv.metric_field_serialized(xs, ys, self._planner.metric_field(scene, xs, ys), cfg['global_frame'],
+                                            stamp)
 
     def _replan_and_publish(self, source: str, stamp_ns=None, skipped: int = 0) -> None:
         """Plan the committed state and publish the answer."""

@@ -31,6 +31,10 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from metric_planner_ros.core.world.occupancy import MapError, OccupancyMap
+# the metric field is a conversion too; it lives in its own module (built as serialized bytes)
+from metric_planner_ros.ros.field_markers import (FIELD_MAX_FRACTION, FIELD_MIN_FRACTION, FIELD_THICKNESS,  # noqa: F401
+                                                  ellipse_axes, field_lattice, metric_field_serialized,
+                                                  metric_field_to_marker_array)
 
 DISC_TYPES = {Marker.CYLINDER: 'CYLINDER', Marker.SPHERE: 'SPHERE'}
 _TYPE_NAMES = {getattr(Marker, n): n for n in (
@@ -40,9 +44,6 @@ _TYPE_NAMES = {getattr(Marker, n): n for n in (
 OBSTACLE_HEIGHT = 0.2       # visual height (m) of obstacle cylinders we publish
 MAX_COORDINATE = 1e6        # |x|, |y| and radius of a disc beyond 1000 km are refused (the lattice arithmetic
                             # overflows for coordinates near 1e308; nothing real is that far)
-FIELD_THICKNESS = 0.01      # scale.z of metric-field ellipses
-FIELD_MIN_FRACTION = 0.08   # smallest ellipse axis, as a fraction of the sample spacing
-FIELD_MAX_FRACTION = 0.95   # largest ellipse axis, as a fraction of the sample spacing
 
 
 class InputError(ValueError):
@@ -301,104 +302,6 @@ def path_from_msg(msg: Path) -> np.ndarray:
     if not msg.poses:
         return np.zeros((0, 2))
     return np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float)
-
-
-# ---------------------------------------------------------------------------------- metric field
-def field_lattice(bounds, grid_size: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every ``stride``-th node of the planner's grid_size x grid_size lattice over bounds."""
-    xmin, xmax, ymin, ymax = (float(v) for v in bounds)
-    stride = max(1, int(stride))
-    xs = np.linspace(xmin, xmax, int(grid_size))[::stride]
-    ys = np.linspace(ymin, ymax, int(grid_size))[::stride]
-    return xs, ys
-
-
-def ellipse_axes(G: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Ellipse geometry for metric tensors ``G`` (..., 2, 2).
-
-    The unit ball of a metric is an ellipse whose semi-axis along eigenvector v_i is
-    1/sqrt(lambda_i): the long axis is the cheapest direction. Lengths are normalised over the
-    whole field (95th percentile of the long axis maps to ``FIELD_MAX_FRACTION * spacing``) and
-    clipped to ``[FIELD_MIN_FRACTION, FIELD_MAX_FRACTION] * spacing``, so they are never zero or
-    NaN. Returns ``(long, short, yaw, log_det, valid)`` with the shape of G's leading axes;
-    ``yaw`` is the angle of the cheap eigenvector, ``valid`` is False where G was not finite
-    (those samples get a unit metric).
-    """
-    G = np.array(G, dtype=float)
-    lead = G.shape[:-2]
-    G = G.reshape(-1, 2, 2)
-    valid = np.all(np.isfinite(G), axis=(1, 2))
-    G[~valid] = np.eye(2)
-    G = 0.5 * (G + np.swapaxes(G, 1, 2))
-    lam, vec = np.linalg.eigh(G)            # ascending: lam[:, 0] is the cheapest direction
-    scale = np.maximum(np.abs(lam).max(axis=1, keepdims=True), 1e-300)
-    lam = np.maximum(lam, 1e-12 * scale)    # positive, finite
-    long_raw = 1.0 / np.sqrt(lam[:, 0])
-    short_raw = 1.0 / np.sqrt(lam[:, 1])
-    yaw = np.arctan2(vec[:, 1, 0], vec[:, 0, 0])
-    log_det = np.log(lam[:, 0]) + np.log(lam[:, 1])
-    spacing = float(spacing) if np.isfinite(spacing) and spacing > 0 else 1.0
-    lo, hi = FIELD_MIN_FRACTION * spacing, FIELD_MAX_FRACTION * spacing
-    ref = float(np.percentile(long_raw[valid], 95)) if valid.any() else 1.0
-    ref = ref if np.isfinite(ref) and ref > 0 else 1.0
-    long_ax = np.clip(long_raw / ref * hi, lo, hi)
-    short_ax = np.minimum(np.clip(short_raw / ref * hi, lo, hi), long_ax)
-    long_ax = np.nan_to_num(long_ax, nan=lo, posinf=hi, neginf=lo)
-    short_ax = np.nan_to_num(short_ax, nan=lo, posinf=hi, neginf=lo)
-    yaw = np.nan_to_num(yaw)
-    return (long_ax.reshape(lead), short_ax.reshape(lead), yaw.reshape(lead),
-            log_det.reshape(lead), valid.reshape(lead))
-
-
-def _cost_colour(t: float) -> ColorRGBA:
-    """t in [0, 1]: 0 (cheap) blue -> cyan -> yellow -> red (expensive)."""
-    t = min(1.0, max(0.0, t if math.isfinite(t) else 0.5))
-    stops = [(0.0, (0.1, 0.2, 0.9)), (0.35, (0.1, 0.8, 0.9)), (0.7, (0.95, 0.9, 0.1)), (1.0, (0.9, 0.1, 0.1))]
-    for (t0, c0), (t1, c1) in zip(stops, stops[1:]):
-        if t <= t1:
-            u = (t - t0) / (t1 - t0)
-            r, g, b = (a + u * (c - a) for a, c in zip(c0, c1))
-            return ColorRGBA(r=float(r), g=float(g), b=float(b), a=0.8)
-    return ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.8)
-
-
-def metric_field_to_marker_array(xs: np.ndarray, ys: np.ndarray, G: np.ndarray, frame_id: str,
-                                 stamp: Time | None = None, ns: str = 'metric_field') -> MarkerArray:
-    """A metric field sampled at the lattice (xs, ys) as ellipses.
-
-    ``G`` has shape (len(ys), len(xs), 2, 2). The array starts with a DELETEALL marker, then one
-    flat CYLINDER per sample: scale.x along the cheapest direction (the yaw of the pose),
-    scale.y across it, coloured by log det G (blue = cheap, red = expensive).
-    """
-    xs = np.asarray(xs, dtype=float).ravel()
-    ys = np.asarray(ys, dtype=float).ravel()
-    G = np.asarray(G, dtype=float)
-    if G.shape != (len(ys), len(xs), 2, 2):
-        raise ValueError(f'metric field shape {G.shape} != {(len(ys), len(xs), 2, 2)}')
-    steps = [np.min(np.diff(a)) for a in (xs, ys) if len(a) > 1]
-    spacing = float(min(steps)) if steps else 0.1
-    long_ax, short_ax, yaw, log_det, valid = ellipse_axes(G, spacing)
-    finite = log_det[valid]
-    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
-    header = _header(frame_id, stamp)
-    arr = MarkerArray()
-    arr.markers.append(Marker(header=header, ns=ns, id=0, action=Marker.DELETEALL))
-    k = 0
-    for j, y in enumerate(ys):
-        for i, x in enumerate(xs):
-            m = Marker(header=header, ns=ns, id=k, type=Marker.CYLINDER, action=Marker.ADD)
-            m.pose.position = Point(x=float(x), y=float(y), z=0.0)
-            m.pose.orientation = yaw_to_quaternion(float(yaw[j, i]))
-            m.scale.x = float(long_ax[j, i])
-            m.scale.y = float(short_ax[j, i])
-            m.scale.z = FIELD_THICKNESS
-            if valid[j, i]:
-                m.color = _cost_colour((log_det[j, i] - lo) / (hi - lo) if hi > lo else 0.5)
-            else:
-                m.color = ColorRGBA(r=0.5, g=0.5, b=0.5, a=0.5)
-            arr.markers.append(m)
-            k += 1
-    return arr
 
 
 # ---------------------------------------------------------------------------------- diagnostics

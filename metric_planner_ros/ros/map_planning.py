@@ -59,9 +59,9 @@ class MapMixin:
         self._replan_request = None        # (source, stamp_ns, skipped): a parameter change the worker replans
         self._scene_discs = {}             # the discs of default_scene, as loaded
 
-    def _create_map_subscription(self):
+    def _create_map_subscription(self, event_callbacks=None):
         return self.create_subscription(OccupancyGrid, 'map', self._on_map_raw, MAP_QOS,
-                                        callback_group=self._input_group, raw=True)
+                                        callback_group=self._input_group, raw=True, event_callbacks=event_callbacks)
 
     # ------------------------------------------------------------------ the input
     @never_raises
@@ -161,7 +161,7 @@ class MapMixin:
             j = np.clip(((xs - m.origin[0]) // m.resolution).astype(np.intp), 0, m.width - 1)
             i = np.clip(((ys - m.origin[1]) // m.resolution).astype(np.intp), 0, m.height - 1)
             G[prep.unsafe[np.ix_(i, j)]] = np.nan
-        return conv.metric_field_to_marker_array(xs, ys, G, self._cfg['global_frame'], stamp)
+        return conv.metric_field_serialized(xs, ys, G, self._cfg['global_frame'], stamp)
 
     def _map_report(self) -> dict:
         """Diagnostics of the committed map (empty without one)."""

@@ -8,7 +8,7 @@ stream in :mod:`.stream`, planning and publishing an answer in :mod:`.answers`, 
 State: the obstacle discs (keyed by marker (ns, id)), the start, the goal and the map (a
 nav_msgs/OccupancyGrid from ``map``; without one the ``bounds`` parameter is the map). Inputs are a stream,
 latest wins: an input callback validates its message and stores the resulting state as the one
-pending state; the planning worker (a guard condition in its own callback group) commits the
+pending state; the planning worker (a thread of its own, worker.py, woken by that callback) commits the
 newest pending state as a scene revision, plans it and publishes ``plan``, ``metric_field`` (both
 latched) and ``diagnostics``. A message that cannot be used (wrong frame, non-finite numbers,
 radius <= 0, an empty MarkerArray, a start or goal outside the map, over a limit, a MarkerArray or
@@ -34,14 +34,14 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Path as PathMsg
 from nav_msgs.srv import GetPlan
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import InvalidHandle
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 
 from metric_planner_ros.core.plan.lattice import graph_side
 from metric_planner_ros.ros import conversions as conv
 from metric_planner_ros.ros.answers import AnswersMixin
+from metric_planner_ros.ros.interfaces import (INPUT_QOS, LATCHED_QOS, drop_event_handlers,
+                                               no_publisher_events, no_subscription_events)
 from metric_planner_ros.ros.lifecycle import ManagedNode
 from metric_planner_ros.ros.map_planning import MapMixin
 from metric_planner_ros.ros.limits import (LIMIT_EXCEEDED, MARKER_ARRAY_OVERHEAD, MARKER_BYTES, MARKERS_PER_OBSTACLE,
@@ -52,18 +52,13 @@ from metric_planner_ros.ros.reconfigure import ReconfigureMixin
 from metric_planner_ros.ros.replanning import ReplanningMixin
 from metric_planner_ros.ros.revisions import RevisionLog, SceneRecord
 from metric_planner_ros.ros.safety import Rejected, never_raises
-from metric_planner_ros.ros.shutdown import run_node
+from metric_planner_ros.ros.shutdown import DRAIN_TIMEOUT, run_node
 from metric_planner_ros.ros.turns import Turns
+from metric_planner_ros.ros.worker import PlanningWorker
 from metric_planner_ros.ros.stream import Inbox, InputState, input_stamp_ns, inside_map, map_identity
 
 NODE_NAME = 'metric_planner'
 
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
 
 
 def graph_size(planner, grid_size: int) -> int:
@@ -94,11 +89,12 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
         self._inbox = Inbox()                      # the newest accepted input state (latest wins)
         self._active = False
         self._fresh = False                        # the start-up revision is not planned yet
-        self._plan_pub = self._field_pub = self._diag_pub = self._wake = None
+        self._plan_pub = self._field_pub = self._diag_pub = None
+        self._worker = PlanningWorker(self._on_wake)   # started by configure, stopped by cleanup and shutdown
         self._input_group = MutuallyExclusiveCallbackGroup()
         self._service_group = MutuallyExclusiveCallbackGroup()
-        self._worker_group = MutuallyExclusiveCallbackGroup()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        drop_event_handlers(self, self._parameter_event_publisher)    # rclpy's own publisher (interfaces.py)
         try:
             self._autostart()
         except Exception:
@@ -139,20 +135,21 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
             f"{cfg['max_map_cells']} map cells")
 
     def _create_interfaces(self) -> None:
-        add = self._interface
-        self._plan_pub = add(self.create_lifecycle_publisher(PathMsg, 'plan', LATCHED_QOS))
-        self._field_pub = add(self.create_lifecycle_publisher(MarkerArray, 'metric_field', LATCHED_QOS))
-        self._diag_pub = add(self.create_lifecycle_publisher(DiagnosticArray, 'diagnostics', 10))
+        add, pub, sub = self._interface, no_publisher_events, no_subscription_events   # interfaces.py: no QoS events
+        self._plan_pub = add(self.create_lifecycle_publisher(PathMsg, 'plan', LATCHED_QOS, event_callbacks=pub()))
+        self._field_pub = add(self.create_lifecycle_publisher(MarkerArray, 'metric_field', LATCHED_QOS,
+                                                              event_callbacks=pub()))
+        self._diag_pub = add(self.create_lifecycle_publisher(DiagnosticArray, 'diagnostics', 10, event_callbacks=pub()))
         # raw: the serialized size is checked before anything is deserialised
         add(self.create_subscription(MarkerArray, 'obstacles', self._on_obstacles_raw, INPUT_QOS,
-                                     callback_group=self._input_group, raw=True))
+                                     callback_group=self._input_group, raw=True, event_callbacks=sub()))
         add(self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, INPUT_QOS,
-                                     callback_group=self._input_group))
+                                     callback_group=self._input_group, event_callbacks=sub()))
         add(self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose, INPUT_QOS,
-                                     callback_group=self._input_group))
-        add(self._create_map_subscription())      # raw, like obstacles; transient local, as map_server publishes
+                                     callback_group=self._input_group, event_callbacks=sub()))
+        add(self._create_map_subscription(sub()))  # raw, like obstacles; transient local, as map_server publishes
         add(self.create_service(GetPlan, '~/make_plan', self._on_make_plan, callback_group=self._service_group))
-        self._wake = add(self.create_guard_condition(self._on_wake, callback_group=self._worker_group))
+        self._worker.start()
 
     def _activate(self) -> None:
         with self._lock:
@@ -169,6 +166,8 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
             self._active = False
 
     def _release(self) -> None:
+        if not self._worker.stop(DRAIN_TIMEOUT):     # not under the lock: its plan in progress needs it
+            self.get_logger().warning(f'planning worker still running after {DRAIN_TIMEOUT:g} s')
         with self._lock:
             self._active = False
             self._inbox.reset(None)                    # input callbacks in flight see an unconfigured node
@@ -237,14 +236,12 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
             self._kick()
 
     def _kick(self) -> None:
-        """Wake the planning worker; without an executor (a node driven by direct calls) plan right here."""
+        """Wake the planning worker (stopped: cleaned up meanwhile, nothing to plan any more); without an executor
+        (a node driven by direct calls) plan right here."""
         if self.executor is None:
             self._drain()
-            return
-        try:
-            self._wake.trigger()
-        except (AttributeError, InvalidHandle):     # cleaned up meanwhile: nothing to plan any more
-            pass
+        else:
+            self._worker.wake()
 
     @never_raises
     def _on_wake(self) -> None:

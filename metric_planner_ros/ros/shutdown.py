@@ -10,6 +10,7 @@ node is destroyed only after the running ones have left (or a timeout).
 """
 from __future__ import annotations
 
+import gc
 import sys
 import threading
 
@@ -24,6 +25,20 @@ DRAIN_TIMEOUT = 10.0        # seconds to wait for in-flight callbacks (a plan is
 # kernels that release the GIL; each time it must win the GIL back from the executor's spinning threads, which
 # hold it for a whole interval: a 5 ms plan took 100-400 ms in the node under a 20 Hz stream (bench/stream_load).
 SWITCH_INTERVAL = 0.0002
+
+
+def freeze_startup_objects() -> int:
+    """Move every object alive now (the imported modules, torch, numba, the loaded planner) out of the cyclic
+    garbage collector's reach (``gc.freeze``); returns how many.
+
+    Python's full (generation 2) collection walks every tracked object: ~275,000 in the node, 96 ms each time, a
+    few times a minute under a 20 Hz stream, during which no callback runs (the stream's latency p99 went from
+    83 to 21 ms without ~/make_plan calls, bench/stream_load.py). Objects made later are collected as usual; a
+    frozen object that becomes garbage later is never freed (a planner replaced by a parameter change: once).
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
 
 
 class CallbackGate:
@@ -72,6 +87,7 @@ def run_node(factory, args=None, num_threads: int = 4) -> int:
     code = 0
     try:
         node = factory()
+        freeze_startup_objects()       # after configure (autostart): the planner and its caches too
         executor = MultiThreadedExecutor(num_threads=num_threads)
         executor.add_node(node)
         spin_resilient(executor, node)

@@ -16,6 +16,7 @@ import time
 import numpy as np
 from hypothesis import strategies as st
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 from metric_planner_ros.core.world.geometry import polyline_clearance
@@ -183,7 +184,9 @@ class FieldSummary:
     """What a test needs of a published metric_field (the message itself is not kept: at 10k
     markers each, keeping every field of a long fuzz run took tens of GB)."""
 
-    def __init__(self, msg: MarkerArray):
+    def __init__(self, msg):
+        if isinstance(msg, bytes):          # the node publishes its fields serialized (ros/field_markers.py)
+            msg = deserialize_message(msg, MarkerArray)
         self.n_markers = len(msg.markers)
         self.ok = field_ok(msg)
 

@@ -51,6 +51,11 @@ class Lifecycle:
         return self._call(self.change, ChangeState.Request(transition=Transition(id=transition_id))).success
 
 
+def worker_threads() -> list:
+    """The live planning threads of this process (ros/worker.py)."""
+    return [t for t in threading.enumerate() if t.name == 'planning_worker' and t.is_alive()]
+
+
 def request(start=(-1.0, -1.0), goal=(1.0, 1.0)):
     return GetPlan.Request(start=conv.xy_to_pose_stamped(*start, 'map'), goal=conv.xy_to_pose_stamped(*goal, 'map'))
 
@@ -123,6 +128,7 @@ def test_cleanup_releases_the_planner_and_a_failed_configure_stays_unconfigured(
     rev = node.revision
     assert lc.transition(T.TRANSITION_DEACTIVATE) and lc.transition(T.TRANSITION_CLEANUP)
     assert lc.state() == 'unconfigured' and node.planner is None
+    assert not worker_threads()                                              # the planning thread ended
     wait_for(lambda: not h.make_plan_client.service_is_ready(), what='make_plan to go away')
     assert not {p.topic_name for p in node.publishers} & {'/plan', '/metric_field', '/diagnostics'}
     # unconfigured: cheap checks only (a range the descriptors cannot express is still refused) ...
@@ -135,6 +141,7 @@ def test_cleanup_releases_the_planner_and_a_failed_configure_stays_unconfigured(
     assert h.set_params(checkpoint='')[0].successful
     n_plans = len(h.plans)
     assert lc.transition(T.TRANSITION_CONFIGURE) and lc.state() == 'inactive' and node.planner is not None
+    assert len(worker_threads()) == 1 and not list(node.waitables)          # no QoS event waitables (interfaces.py)
     assert lc.transition(T.TRANSITION_ACTIVATE)
     wait_for(lambda: len(h.plans) > n_plans, what='the plan after re-activation')
     assert node.revision == rev + 1                                           # numbers are never reused
@@ -182,7 +189,7 @@ def test_shutdown_from_any_state_with_a_plan_in_flight_is_clean(harness, monkeyp
     shutdown = {'active': T.TRANSITION_ACTIVE_SHUTDOWN, 'inactive': T.TRANSITION_INACTIVE_SHUTDOWN,
                 'unconfigured': T.TRANSITION_UNCONFIGURED_SHUTDOWN}[node.lifecycle_state]
     assert lc.transition(shutdown) and lc.state() == 'finalized'
-    assert node.planner is None
+    assert node.planner is None and not worker_threads()          # the plan in flight finished, its thread ended
     wait_for(lambda: not h.make_plan_client.service_is_ready(), what='make_plan to go away')
     h.pub_goal.publish(conv.xy_to_pose_stamped(1.0, 0.5, 'map'))         # nobody listens any more
     err = capfd.readouterr().err

@@ -117,3 +117,17 @@ def test_rclpy_shutdown_during_a_plan_logs_no_error(capfd):
     assert not thread.is_alive()
     err = capfd.readouterr().err
     assert not [line for line in err.splitlines() if any(word in line for word in NOISE)], err[-3000:]
+
+
+def test_start_up_objects_are_frozen_out_of_full_collections():
+    """run_node freezes what start-up built (shutdown.freeze_startup_objects): a full collection then walks only
+    what was made since (in the node: 96 ms -> a few ms per full collection)."""
+    import gc
+    from metric_planner_ros.ros.shutdown import freeze_startup_objects
+    try:
+        frozen = freeze_startup_objects()
+        assert frozen == gc.get_freeze_count() and frozen > 10_000      # modules, numpy, rclpy, the core...
+        young = [[i] for i in range(1000)]                              # made after: still collected as usual
+        assert all(gc.is_tracked(x) for x in young[:3]) and len(gc.get_objects()) < frozen
+    finally:
+        gc.unfreeze()
