@@ -8,7 +8,8 @@ full scene (DELETEALL + 20 discs, every marker stamped with the publication time
 calls ``~/make_plan`` every 100 ms (a different start and goal each time, on the left and right edges), and
 records ``plan`` and ``diagnostics``. Checked and reported:
 
-- latency: ``latency_ms`` of each plan's diagnostics (from the message's stamp to the plan's publication);
+- latency: ``latency_ms`` of each plan's diagnostics (from the message's stamp to the plan's publication); of it,
+  this process's own share: from the stamp to the return of its ``publish()`` (``publisher_stamp_to_sent_ms``);
 - stale plans: ``input_seq != inputs_accepted`` (a newer input had been accepted when the plan started); also,
   measured from outside, plans whose input is older than the input of an earlier plan;
 - colliding plans: every published plan (paired with its diagnostics by ``plan_stamp``) against the discs of
@@ -365,6 +366,7 @@ def _last_input_planned(diags, lock, discs_by_stamp) -> bool:
 # ------------------------------------------------------------------------------ report
 def markdown(figs: dict, command: str, machine: dict) -> str:
     lat, mp, cpu, rss = figs['latency_ms'], figs['make_plan'], figs['cpu'], figs['rss_mib']
+    pub = figs.get('publisher_stamp_to_sent_ms') or {'p50': None, 'p99': None, 'max': None}
     naive = figs.get('naive')
     ok = lambda b: 'met' if b else '**missed**'
     lines = [
@@ -383,6 +385,8 @@ def markdown(figs: dict, command: str, machine: dict) -> str:
         f'| plans (skipped as superseded) | {figs["plans"]} ({figs["skipped_revisions"]}) | |',
         f'| latency input → plan, p50 / p90 / p99 / max | {lat["p50"]} / {lat["p90"]} / {lat["p99"]} / {lat["max"]} ms '
         f'| p99 ≤ 50 ms: {ok(lat["p99"] is not None and lat["p99"] <= 50)} |',
+        f'| of it, this publisher: stamp → its `publish()` returned, p50 / p99 / max | '
+        f'{pub["p50"]} / {pub["p99"]} / {pub["max"]} ms | |',
         f'| stale plans (`input_seq` ≠ `inputs_accepted`) | {figs["stale_plans"]} | 0: {ok(figs["stale_plans"] == 0)} |',
         f'| plans on an older input than an earlier plan | {figs["plans_on_an_older_input_than_a_previous_plan"]} | |',
         f'| plans colliding with the revision they name | {figs["colliding_plans"]} (min clearance '
