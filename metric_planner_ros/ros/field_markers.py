@@ -8,10 +8,12 @@ markers of one lattice (positions, ids, namespace, frame) are serialized once by
 field only writes its per-sample values (orientation, scale, colour) and the stamp into a copy of those bytes,
 vectorised: ~0.3 ms. ``Publisher.publish`` takes the bytes as they are (``publish_raw``).
 
-The template's byte offsets are found, not computed: the template is serialized with every per-sample field 0,
-then with field k's bytes all equal to a tag of k, three times with three tags, so the bytes that took the tags
-are exactly those fields, whatever the Marker definition and the CDR padding (checked: every field found the
-expected number of times, each as one run of its width; else RuntimeError). :func:`metric_field_to_marker_array` is the same message deserialized.
+The byte offsets are found, not computed: small probe messages are serialized with every written field 0, then
+with field k's bytes all equal to a tag of k, three times with three tags, so the bytes that took the tags are
+exactly those fields, whatever the Marker definition and the CDR padding (checked: every field found the expected
+number of times, each as one run of its width; else RuntimeError). The lattice's template is assembled from the
+probes' ellipses (_build_layout: ~17 ms for 10,201 ellipses; a whole field of 10,201 then takes ~35 ms, where
+10,201 Marker objects and their serialization took ~0.4 s). :func:`metric_field_to_marker_array` is the same message deserialized.
 """
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ INVALID_COLOUR = (0.5, 0.5, 0.5, 0.5)     # a sample whose metric is not finite 
 COLOUR_STOPS = ((0.0, (0.1, 0.2, 0.9)), (0.35, (0.1, 0.8, 0.9)), (0.7, (0.95, 0.9, 0.1)), (1.0, (0.9, 0.1, 0.1)))
 COLOUR_ALPHA = 0.8
 TAG_BASES = (0, 40, 80)     # three tagged serializations: a padding byte passes for a field's only if it matches all
+PROBE = 8                   # ellipses in the probe messages the template is assembled from (_build_layout)
 LAYOUT_CACHE = 8            # lattices whose template is kept (a node uses one; a map node one per preparation)
 
 # the per-sample fields written into the template: (name, dtype, attribute path); 'all' = every marker, else
@@ -40,6 +43,7 @@ _STAMP_FIELDS = (('sec', '<i4', 'header.stamp.sec'), ('nanosec', '<u4', 'header.
 _SAMPLE_FIELDS = (('qz', '<f8', 'pose.orientation.z'), ('qw', '<f8', 'pose.orientation.w'),
                   ('sx', '<f8', 'scale.x'), ('sy', '<f8', 'scale.y'),
                   ('r', '<f4', 'color.r'), ('g', '<f4', 'color.g'), ('b', '<f4', 'color.b'), ('a', '<f4', 'color.a'))
+_PLACE_FIELDS = (('x', '<f8', 'pose.position.x'), ('y', '<f8', 'pose.position.y'), ('id', '<i4', 'id'))  # per lattice
 
 
 def field_lattice(bounds, grid_size: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -121,34 +125,28 @@ def _set(marker: Marker, path: str, value) -> None:
     setattr(obj, leaf, value)
 
 
-def _build_layout(xs: np.ndarray, ys: np.ndarray, frame_id: str, ns: str) -> _Layout:
-    """Serialize the lattice's field with every per-sample field 0, then TAG_PASSES times with field k's bytes all
-    ``base + k``, and locate the fields: a byte is field k's when every pass gave it its tag (CDR padding bytes are
-    not initialised by the serializer: any value, different from one serialization to the next)."""
-    ells = []
-    k = 0
-    for y in ys.tolist():
-        for x in xs.tolist():
-            m = Marker(header=Header(frame_id=frame_id, stamp=Time()), ns=ns, id=k, type=Marker.CYLINDER,
-                       action=Marker.ADD)
-            m.pose.position.x, m.pose.position.y, m.pose.position.z = float(x), float(y), 0.0
-            m.scale.z = FIELD_THICKNESS
-            for _, _, path in _SAMPLE_FIELDS:
-                _set(m, path, 0.0)
-            ells.append(m)
-            k += 1
+def _probe(frame_id: str, ns: str, n: int) -> tuple[np.ndarray, dict]:
+    """A field message of a DELETEALL and ``n`` ellipses with every written field 0, serialized by rclpy, and the
+    byte offsets of those fields (``sec``/``nanosec``: n + 1, the others: n), located with TAG_BASES."""
+    ells = [Marker(header=Header(frame_id=frame_id, stamp=Time()), ns=ns, type=Marker.CYLINDER, action=Marker.ADD)
+            for _ in range(n)]
+    for m in ells:
+        m.scale.z = FIELD_THICKNESS
+        for _, _, path in _SAMPLE_FIELDS + _PLACE_FIELDS:
+            _set(m, path, 0)
     first = Marker(header=Header(frame_id=frame_id, stamp=Time()), ns=ns, id=0, action=Marker.DELETEALL)
     msg = MarkerArray(markers=[first] + ells)
     zero = np.frombuffer(serialize_message(msg), dtype=np.uint8)
     if bytes(zero[:2]) != b'\x00\x01':
         raise RuntimeError(f'metric_field template: expected little-endian CDR, got header {bytes(zero[:4])!r}')
-    fields = [(f, True) for f in _STAMP_FIELDS] + [(f, False) for f in _SAMPLE_FIELDS]
+    fields = [(f, True) for f in _STAMP_FIELDS] + [(f, False) for f in _SAMPLE_FIELDS + _PLACE_FIELDS]
     owner = np.zeros((len(fields) + 1, zero.size), dtype=bool)     # owner[k]: every pass gave the byte tag k
     owner[1:] = zero == 0
     for base in TAG_BASES:
         for tag, ((_, dtype, path), every) in enumerate(fields, start=1):
+            value = _tag_value(base + tag, dtype)
             for m in (msg.markers if every else ells):
-                _set(m, path, _tag_value(base + tag, dtype))
+                _set(m, path, value)
         tagged = np.frombuffer(serialize_message(msg), dtype=np.uint8)
         if tagged.shape != zero.shape:
             raise RuntimeError('metric_field template: the tagged message has another size')
@@ -156,13 +154,60 @@ def _build_layout(xs: np.ndarray, ys: np.ndarray, frame_id: str, ns: str) -> _La
             owner[tag] &= tagged == base + tag
     offsets = {}
     for tag, ((name, dtype, _), every) in enumerate(fields, start=1):
-        width, count = np.dtype(dtype).itemsize, len(msg.markers) if every else len(ells)
+        width, count = np.dtype(dtype).itemsize, n + 1 if every else n
         pos = np.flatnonzero(owner[tag])
         runs = pos.reshape(-1, width) if pos.size == count * width else None
         if runs is None or np.any(runs - runs[:, :1] != np.arange(width)) or np.any(np.diff(runs[:, 0]) <= 0):
             raise RuntimeError(f'metric_field template: field {name} not found as {count} runs of {width} bytes')
         offsets[name] = runs[:, 0].copy()
-    return _Layout(template=zero.copy(), offsets=offsets)
+    return zero.copy(), offsets
+
+
+def _build_layout(xs: np.ndarray, ys: np.ndarray, frame_id: str, ns: str) -> _Layout:
+    """The lattice's field message with every per-sample field 0, assembled from probe messages.
+
+    Every ellipse serializes to the same bytes but for its position and id, except for CDR padding: the pose's
+    doubles are 8-aligned and an ellipse starts at a 4-aligned offset, so its bytes depend on where it starts,
+    modulo 8 (its *phase*). The probes (PROBE and PROBE + 1 ellipses: the last ellipse, which ends the message,
+    in each phase the sequence reaches) give each phase's bytes and field offsets; the lattice's message is the
+    probe's head, then per ellipse the bytes of its phase, positions and ids written in. Checked: the same
+    phase always gives the same size and offsets, and every phase the lattice's message reaches was seen."""
+    n = len(xs) * len(ys)
+    ell_fields = [f[0] for f in _STAMP_FIELDS + _SAMPLE_FIELDS + _PLACE_FIELDS]
+    pieces: dict = {}                          # (phase, ends the message) -> (bytes, {field: offset in them})
+    head = head_offsets = None
+    for m in (PROBE, PROBE + 1):
+        zero, off = _probe(frame_id, ns, m)
+        starts = off['sec'][1:]                # an ellipse's first bytes are its header.stamp.sec
+        if head is None:
+            head, head_offsets = zero[:starts[0]].copy(), {k: int(off[k][0]) for k in ('sec', 'nanosec')}
+            if int(head[4:8].view('<u4')[0]) != m + 1:
+                raise RuntimeError('metric_field template: the markers sequence length is not where expected')
+        ends = np.append(starts[1:], zero.size)
+        for k in range(m):
+            a = int(starts[k])
+            rel = {f: int(off[f][k + 1 if f in ('sec', 'nanosec') else k]) - a for f in ell_fields}
+            key, piece = ((a - 4) % 8, k == m - 1), (zero[a:int(ends[k])], rel)
+            seen = pieces.setdefault(key, piece)
+            if seen[0].size != piece[0].size or seen[1] != rel:
+                raise RuntimeError(f'metric_field template: ellipses of phase {key[0]} serialize differently')
+    head[4:8] = np.array([n + 1], dtype='<u4').view(np.uint8)
+    parts, starts, keys, pos = [head], np.empty(n, dtype=np.int64), [], head.size
+    for k in range(n):
+        key = ((pos - 4) % 8, k == n - 1)
+        if key not in pieces:
+            raise RuntimeError(f'metric_field template: no probe ellipse of phase {key[0]}')
+        parts.append(pieces[key][0])
+        starts[k], pos = pos, pos + pieces[key][0].size
+        keys.append(key)
+    template = np.concatenate(parts)
+    offsets = {f: starts + np.array([pieces[key][1][f] for key in keys], dtype=np.int64) for f in ell_fields}
+    for f in ('sec', 'nanosec'):
+        offsets[f] = np.concatenate([[head_offsets[f]], offsets[f]]).astype(np.int64)
+    places = {'x': np.tile(xs, len(ys)), 'y': np.repeat(ys, len(xs)), 'id': np.arange(n)}
+    for name, dtype, _ in _PLACE_FIELDS:
+        _write(template, offsets.pop(name), places[name], dtype)
+    return _Layout(template=template, offsets=offsets)
 
 
 def _layout(xs: np.ndarray, ys: np.ndarray, frame_id: str, ns: str) -> _Layout:

@@ -119,3 +119,29 @@ def test_cost_colours_match_the_scale_one_by_one():
     want = np.array([colour_one(float(v) if math.isfinite(v) else (1.0 if v > 0 else 0.0) if not math.isnan(v)
                                 else float('nan')) for v in t])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('frame_len', range(9))
+def test_every_padding_phase_of_the_ellipses(frame_len):
+    """Frame and namespace lengths move where each ellipse starts modulo 8 (the pose's doubles are 8-aligned): the
+    assembled template must match rclpy's own serialization for every combination, also past the probes' size."""
+    rng = np.random.default_rng(frame_len)
+    xs, ys = np.linspace(-2.0, 3.0, 5), np.linspace(-1.0, 1.0, 3)
+    for ns_len in range(9):
+        frame, ns = 'f' * frame_len, 'n' * ns_len
+        G = random_metrics(rng, 3, 5, 0.2)
+        stamp = Time(sec=frame_len, nanosec=ns_len)
+        want = reference(xs, ys, G, frame, stamp, ns)
+        data = fm.metric_field_serialized(xs, ys, G, frame, stamp, ns)
+        assert len(data) == len(serialize_message(want))
+        assert_same(deserialize_message(data, MarkerArray), want)
+
+
+def test_a_large_lattice():
+    rng = np.random.default_rng(11)
+    xs, ys = np.linspace(-10, 10, 60), np.linspace(0, 7, 35)
+    G = random_metrics(rng, 35, 60, 0.05)
+    want = reference(xs, ys, G, 'map', Time(sec=1, nanosec=2), 'metric_field')
+    data = fm.metric_field_serialized(xs, ys, G, 'map', Time(sec=1, nanosec=2))
+    assert len(data) == len(serialize_message(want))
+    assert_same(deserialize_message(data, MarkerArray), want)
