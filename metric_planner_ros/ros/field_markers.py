@@ -4,16 +4,18 @@ One flat CYLINDER per lattice sample (scale.x along the cheapest direction, the 
 across it; coloured by log det G, blue = cheap, red = expensive), after one DELETEALL marker. The node
 publishes a field of 441 ellipses up to 4 times a second while obstacles stream in; building 441 ``Marker``
 objects in Python and serializing them took ~17 ms of the planning worker (bench/stream_load.py). Here the
-markers of one lattice (positions, ids, namespace, frame) are serialized once by rclpy, as a template, and each
-field only writes its per-sample values (orientation, scale, colour) and the stamp into a copy of those bytes,
-vectorised: ~0.3 ms. ``Publisher.publish`` takes the bytes as they are (``publish_raw``).
+serialized markers of one lattice (positions, ids, namespace, frame) are made once, as a template, from ellipses
+serialized by rclpy, and each field only writes its per-sample values (orientation, scale, colour) and the stamp
+into a copy of those bytes, vectorised: ~1 ms for 441. ``Publisher.publish`` takes the bytes as they are
+(``publish_raw``).
 
 The byte offsets are found, not computed: small probe messages are serialized with every written field 0, then
 with field k's bytes all equal to a tag of k, three times with three tags, so the bytes that took the tags are
 exactly those fields, whatever the Marker definition and the CDR padding (checked: every field found the expected
 number of times, each as one run of its width; else RuntimeError). The lattice's template is assembled from the
 probes' ellipses (_build_layout: ~17 ms for 10,201 ellipses; a whole field of 10,201 then takes ~35 ms, where
-10,201 Marker objects and their serialization took ~0.4 s). :func:`metric_field_to_marker_array` is the same message deserialized.
+10,201 Marker objects and their serialization took ~0.4 s). :func:`metric_field_to_marker_array` is the same
+message, deserialized.
 """
 from __future__ import annotations
 
