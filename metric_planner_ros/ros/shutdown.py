@@ -33,8 +33,9 @@ def freeze_startup_objects() -> int:
 
     Python's full (generation 2) collection walks every tracked object: ~275,000 in the node, 96 ms each time, a
     few times a minute under a 20 Hz stream, during which no callback runs (the stream's latency p99 went from
-    83 to 21 ms without ~/make_plan calls, bench/stream_load.py). Objects made later are collected as usual; a
-    frozen object that becomes garbage later is never freed (a planner replaced by a parameter change: once).
+    83 to 21 ms without ~/make_plan calls, bench/stream_load.py). Objects made later are collected as usual, and a
+    frozen object that becomes garbage is still freed by reference counting; only a reference cycle among frozen
+    objects is never collected (a planner replaced by a parameter change: at most once per change).
     """
     gc.collect()
     gc.freeze()
