@@ -1,6 +1,7 @@
 """Load of issue 13: 20 moving discs published at 20 Hz for 60 s plus 10 Hz ``~/make_plan`` calls, against the node.
 
-    python -m bench.stream_load [--duration 60] [--quick] [--switch-margin 0.05] [--no-write]
+    python -m bench.stream_load [--duration 60] [--quick] [--switch-margin 0.05] [--discs 20] [--grid 101]
+                                [--naive] [--no-write]
 
 The node runs as its own process (``python -m metric_planner_ros.ros.node``: 3×3 map, grid 101, log level INFO
 to a file) on a DDS domain of its own, discovery limited to this host (loopback only). This process publishes a
@@ -420,14 +421,17 @@ def main(argv=None) -> int:
     ap.add_argument('--switch-margin', type=float, default=0.05)
     ap.add_argument('--field-stride', type=int, default=5, help='the node\'s field_stride (default 5, its own)')
     ap.add_argument('--naive', action='store_true', help='also run the same stream with switch_margin 0')
+    ap.add_argument('--discs', type=int, default=20, help='moving discs (default 20, the issue\'s)')
+    ap.add_argument('--grid', type=int, default=101, help='the node\'s grid_size (default 101)')
     ap.add_argument('--no-write', action='store_true')
     opts = ap.parse_args(argv)
     duration = 10.0 if opts.quick else opts.duration
     from .machine import info
     machine = info()
-    figs = run(duration, switch_margin=opts.switch_margin, field_stride=opts.field_stride)
+    figs = run(duration, discs=opts.discs, grid=opts.grid, switch_margin=opts.switch_margin,
+               field_stride=opts.field_stride)
     if opts.naive:
-        naive = run(duration, switch_margin=0.0, field_stride=opts.field_stride)
+        naive = run(duration, discs=opts.discs, grid=opts.grid, switch_margin=0.0, field_stride=opts.field_stride)
         figs['naive'] = {k: naive[k] for k in ('class_changes', 'homotopy', 'latency_ms', 'stale_plans',
                                                'colliding_plans', 'plans')}
     if not (opts.quick or opts.no_write):
