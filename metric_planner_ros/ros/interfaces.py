@@ -39,6 +39,8 @@ def drop_event_handlers(node, entity) -> int:
     """Remove the event callbacks rclpy registered for ``entity`` (a publisher or subscription of ``node``, e.g.
     its ``/parameter_events`` publisher) from the node's waitables; returns how many. ``destroy_publisher`` then
     finds none to remove."""
+    if entity is None:          # (an rclpy without that publisher)
+        return 0
     handlers = list(getattr(entity, 'event_handlers', None) or [])
     for handler in handlers:
         node.remove_waitable(handler)

@@ -94,7 +94,7 @@ class MetricPlannerNode(MapMixin, ReplanningMixin, AnswersMixin, ReconfigureMixi
         self._input_group = MutuallyExclusiveCallbackGroup()
         self._service_group = MutuallyExclusiveCallbackGroup()
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        drop_event_handlers(self, self._parameter_event_publisher)    # rclpy's own publisher (interfaces.py)
+        drop_event_handlers(self, getattr(self, '_parameter_event_publisher', None))   # rclpy's (interfaces.py)
         try:
             self._autostart()
         except Exception:
