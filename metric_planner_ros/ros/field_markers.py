@@ -39,13 +39,14 @@ TAG_BASES = (0, 40, 80)     # three tagged serializations: a padding byte passes
 PROBE = 8                   # ellipses in the probe messages the template is assembled from (_build_layout)
 LAYOUT_CACHE = 8            # lattices whose template is kept (a node uses one; a map node one per preparation)
 
-# the per-sample fields written into the template: (name, dtype, attribute path); 'all' = every marker, else
-# the ellipses only (the DELETEALL marker keeps its defaults)
+# the fields written into the template, (name, dtype, attribute path): the stamp in every marker; the per-sample
+# values (each field) and the places (each lattice) in the ellipses only (the DELETEALL marker keeps its defaults)
 _STAMP_FIELDS = (('sec', '<i4', 'header.stamp.sec'), ('nanosec', '<u4', 'header.stamp.nanosec'))
 _SAMPLE_FIELDS = (('qz', '<f8', 'pose.orientation.z'), ('qw', '<f8', 'pose.orientation.w'),
                   ('sx', '<f8', 'scale.x'), ('sy', '<f8', 'scale.y'),
                   ('r', '<f4', 'color.r'), ('g', '<f4', 'color.g'), ('b', '<f4', 'color.b'), ('a', '<f4', 'color.a'))
-_PLACE_FIELDS = (('x', '<f8', 'pose.position.x'), ('y', '<f8', 'pose.position.y'), ('id', '<i4', 'id'))  # per lattice
+_PLACE_FIELDS = (('x', '<f8', 'pose.position.x'), ('y', '<f8', 'pose.position.y'), ('id', '<i4', 'id'))
+_STAMP_NAMES = tuple(name for name, _, _ in _STAMP_FIELDS)
 
 
 def field_lattice(bounds, grid_size: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -182,13 +183,13 @@ def _build_layout(xs: np.ndarray, ys: np.ndarray, frame_id: str, ns: str) -> _La
         zero, off = _probe(frame_id, ns, m)
         starts = off['sec'][1:]                # an ellipse's first bytes are its header.stamp.sec
         if head is None:
-            head, head_offsets = zero[:starts[0]].copy(), {k: int(off[k][0]) for k in ('sec', 'nanosec')}
+            head, head_offsets = zero[:starts[0]].copy(), {k: int(off[k][0]) for k in _STAMP_NAMES}
             if int(head[4:8].view('<u4')[0]) != m + 1:
                 raise RuntimeError('metric_field template: the markers sequence length is not where expected')
         ends = np.append(starts[1:], zero.size)
         for k in range(m):
             a = int(starts[k])
-            rel = {f: int(off[f][k + 1 if f in ('sec', 'nanosec') else k]) - a for f in ell_fields}
+            rel = {f: int(off[f][k + 1 if f in _STAMP_NAMES else k]) - a for f in ell_fields}
             key, piece = ((a - 4) % 8, k == m - 1), (zero[a:int(ends[k])], rel)
             seen = pieces.setdefault(key, piece)
             if seen[0].size != piece[0].size or seen[1] != rel:
@@ -204,7 +205,7 @@ def _build_layout(xs: np.ndarray, ys: np.ndarray, frame_id: str, ns: str) -> _La
         keys.append(key)
     template = np.concatenate(parts)
     offsets = {f: starts + np.array([pieces[key][1][f] for key in keys], dtype=np.int64) for f in ell_fields}
-    for f in ('sec', 'nanosec'):
+    for f in _STAMP_NAMES:
         offsets[f] = np.concatenate([[head_offsets[f]], offsets[f]]).astype(np.int64)
     places = {'x': np.tile(xs, len(ys)), 'y': np.repeat(ys, len(xs)), 'id': np.arange(n)}
     for name, dtype, _ in _PLACE_FIELDS:

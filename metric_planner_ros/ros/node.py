@@ -53,12 +53,11 @@ from metric_planner_ros.ros.replanning import ReplanningMixin
 from metric_planner_ros.ros.revisions import RevisionLog, SceneRecord
 from metric_planner_ros.ros.safety import Rejected, never_raises
 from metric_planner_ros.ros.shutdown import DRAIN_TIMEOUT, run_node
+from metric_planner_ros.ros.stream import Inbox, InputState, input_stamp_ns, inside_map, map_identity
 from metric_planner_ros.ros.turns import Turns
 from metric_planner_ros.ros.worker import PlanningWorker
-from metric_planner_ros.ros.stream import Inbox, InputState, input_stamp_ns, inside_map, map_identity
 
 NODE_NAME = 'metric_planner'
-
 
 
 def graph_size(planner, grid_size: int) -> int:

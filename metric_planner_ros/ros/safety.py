@@ -118,6 +118,10 @@ def spin_resilient(executor, node) -> None:
 def teardown_race(node, e: Exception) -> bool:
     """rclpy's race, not an error: a lifecycle cleanup or shutdown destroyed publishers and subscriptions (in a
     transition callback) while the executor's thread was adding their QoS event handlers to its wait set, which
-    then raises InvalidHandle "destruction was requested" and ends ``spin()`` (seen in 1 of ~750 test runs)."""
+    then raises InvalidHandle "destruction was requested" and ends ``spin()`` (seen in 1 of ~750 test runs).
+
+    Since interfaces.py the node's own publishers and subscriptions have no event handlers, so its cleanup no
+    longer destroys any and the race should not occur; this stays as a second line should handlers come back
+    (an rclpy that adds its own to every entity)."""
     return (isinstance(e, InvalidHandle) and 'destruction was requested' in str(e)
             and getattr(node, 'interfaces_destroyed', 0) > 0)
