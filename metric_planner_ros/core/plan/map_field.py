@@ -16,6 +16,7 @@ import numpy as np
 from ..metric.composer_kernel import SceneTables, compose_rows
 from ..metric.expsym_kernel import lattice_metric
 from ..metric.field import FIELD_CUTOFF, TILE
+from .heuristic import sqrt_lambda_mins
 from .lattice import Lattice
 
 if TYPE_CHECKING:                     # the prepared map is map_planner's, which imports this module
@@ -94,6 +95,7 @@ class GoalTerm:
         d = np.hypot(*np.maximum(np.maximum(lo - goal, goal - hi), 0.0).T)
         tiles = np.flatnonzero(d < reach)
         self.lambda_min = prep.lambda_min
+        self.window = None               # (points, sqrt λ_min) of the usable nodes the term changed
         if not len(tiles):
             return
         lo_t, hi_t = prep.tile_ranges[0][tiles], prep.tile_ranges[1][tiles]
@@ -113,6 +115,8 @@ class GoalTerm:
                                prep.live[tiles] | live_goal)
         prep.h[idx], prep.g[0][idx], prep.g[1][idx], prep.g[2][idx] = h, *g
         self.lambda_min = min(prep.lambda_min, math.exp(h_min) * (1.0 - 1e-9))
+        ok = prep.usable[idx]
+        self.window = (lat.half_points[idx[ok]], sqrt_lambda_mins(g[0][ok], g[1][ok], g[2][ok]))
 
     def restore(self) -> None:
         for arr, idx, old in reversed(self.saved):
@@ -121,12 +125,13 @@ class GoalTerm:
 
 
 def field_for(planner, prep: PreparedMap, goal: np.ndarray):
-    """(tables, h, G, lambda_min, undo): the field for this goal. A reusable preparation gets the goal's
-    windowed term in place (``undo`` restores it); otherwise everything is computed for this goal."""
+    """(tables, h, G, lambda_min, window, undo): the field for this goal. A reusable preparation gets the goal's
+    windowed term in place (``undo`` restores it; ``window``: its usable nodes' points and sqrt λ_min, for the
+    search's bound); otherwise everything is computed for this goal (``window`` None)."""
     if prep.reusable:       # the goal row's constants do not depend on where the goal is: only its position moves
         tab = prep.tables.with_goal(goal)
         term = GoalTerm(planner, prep, tab)
-        return tab, prep.h, prep.g, term.lambda_min, term.restore
+        return tab, prep.h, prep.g, term.lambda_min, term.window, term.restore
     tab = planner.field.tables(prep.discs, goal)
     lat = prep.lattice
     perm, ranges, pts = lat.tiles(True, TILE)
@@ -135,4 +140,4 @@ def field_for(planner, prep: PreparedMap, goal: np.ndarray):
         h, g, lam = lattice_field(planner, lat, hc, live)
     else:                                            # the torch reference field
         h, *g, lam = planner.field.lattice(None, prep.discs, goal, lat.half_points, None)
-    return tab, h, tuple(g), lam, lambda: None
+    return tab, h, tuple(g), lam, None, lambda: None

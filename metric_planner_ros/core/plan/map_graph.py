@@ -17,7 +17,8 @@ Distances come from ``cell_distance2``: the squared distance from each cell cent
 exact within a band of K cells (a separable transform: per column the nearest blocked cell, then per row the
 nearest square within K columns). Edge costs are not stored: the search (``astar``) computes each from G at its
 two ends (trapezoid rule of Eq. (path_cost)) times the ends' conformal factors, so a new goal's windowed term
-changes no graph array. The heuristic is the scaled Euclidean bound of ``plan.search``.
+changes no graph array. The heuristic is the lattice's own free-space distance scaled like the Euclidean bound
+of ``plan.search`` (``plan.heuristic``).
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ import math
 import numpy as np
 
 from ..compile import njit
+from .heuristic import lattice_gauge, lattice_moves
 from .map_collision import _piece_distance
 from .search import _pop_root, _push_or_decrease
 
@@ -280,15 +282,18 @@ _DEBRUIJN = np.array([0, 1, 28, 2, 29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4, 8, 
 
 
 @njit
-def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target, scale, dist, key, pred, pos,
-           heap, touched):
+def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target, s_out, s_in, r_in, b_off, ux, uy,
+           un, dist, key, pred, pos, heap, touched):
     """A* from ``source`` to ``target`` on the graph ``bits`` (offset k: node step ``step[k]``, vector (ex, ey)[k]);
     returns (cost, expanded nodes, chain target -> source). A fine edge costs (w f)(u) / 2 + (w f)(v) / 2, a jump
     (whose midpoint is the node u + mid[k]) Simpson's (w f)(u) / 6 + 4 (w f)(m) / 6 + (w f)(v) / 6, with
-    f = sqrt(δᵀ G δ); the heuristic is scale·(1 + 1e-9)·|n − target| (the factor breaks ties towards the target).
+    f = sqrt(δᵀ G δ); the heuristic is (1 + 1e-9)·max(0, s_in min(D, r_in) + s_out max(D − r_in, 0) − b_off) with
+    D = gauge(n − target), the lattice's free-space distance over the moves (ux, uy, un) (``plan.heuristic``; the
+    factor breaks ties towards the target). It is admissible, not always consistent (the deficits b_off pays for
+    are where an edge costs less than s_out |δ|), so a closed node whose distance drops is opened again.
     The arrays are reset before return."""
     tx, ty = (target % mx) * hx, (target // mx) * hy
-    h_scale = scale * (1.0 + 1e-9)
+    tie = 1.0 + 1e-9
     n_touched = 1
     touched[0] = source
     size = 1
@@ -316,8 +321,6 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target
             k = _DEBRUIJN[np.uint64(((low * np.uint64(0x077CB531)) & np.uint64(0xFFFFFFFF)) >> np.uint64(27))]
             b ^= low
             v = u + step[k]
-            if pos[v] == -2:
-                continue
             dx, dy = ex[k], ey[k]
             fu = wu * math.sqrt(au * dx * dx + 2.0 * bu * dx * dy + cu * dy * dy)
             fv = w[v] * math.sqrt(gxx[v] * dx * dx + 2.0 * gxy[v] * dx * dy + gyy[v] * dy * dy)
@@ -329,13 +332,14 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target
                 c = (fu + 4.0 * fm + fv) / 6.0
             nd = du + c
             if nd < dist[v]:
-                if pos[v] == -1:
+                if dist[v] == np.inf:
                     touched[n_touched] = v
                     n_touched += 1
                 dist[v] = nd
                 pred[v] = u
-                hxv, hyv = (v % mx) * hx - tx, (v // mx) * hy - ty
-                kv = nd + h_scale * math.sqrt(hxv * hxv + hyv * hyv)
+                D = lattice_gauge((v % mx) * hx - tx, (v // mx) * hy - ty, ux, uy, un)
+                hv = s_in * min(D, r_in) + s_out * max(D - r_in, 0.0) - b_off
+                kv = nd + tie * max(hv, 0.0)
                 key[v] = kv
                 size = _push_or_decrease(heap, pos, key, v, kv, size)
     cost = dist[target] if found else np.inf
@@ -385,6 +389,12 @@ class MapGraph:
         di = np.array([o[1] for o in offs], dtype=np.int64)
         self.step = di * self.mx + dj
         self.ex, self.ey = dj * self.hx, di * self.hy
+        self.moves = lattice_moves(lat.offsets, self.hx, self.hy)     # the heuristic's directions
+        lengths = np.hypot(self.ex, self.ey)
+        self.e_max = float(lengths.max())                               # the longest edge (a jump)
+        # the most of a path's length one node's G can carry: (|δ_in| + |δ_out|) / 2 as a path node, 4/6 of a jump
+        # as its Simpson midpoint (a shortest path does not cross itself, so once each)
+        self.e_node = float(lengths[:D].max() + 2.0 / 3.0 * lengths[D:].max())
         self.mid = np.concatenate([np.zeros(D, dtype=np.int64), lat.di * self.mx + lat.dj])
         s = max(self.hx, self.hy)
         self.far = math.sqrt((robot_radius * EXACT) ** 2 + 2 * s * s) + math.sqrt(2.0) * s
@@ -424,10 +434,14 @@ class MapGraph:
         """Label the connected components again (after ``update``)."""
         self.components = _components(self.bits, self.mx, self.my, self.step)
 
-    def search(self, g: tuple, w: np.ndarray, source: int, target: int, lambda_min: float):
+    def search(self, g: tuple, w: np.ndarray, source: int, target: int, lambda_min: float, bound=None):
         """(cost, expanded, nodes target -> source) of A* under G = ``g`` (three arrays in lattice order) and the
-        conformal factors ``w`` (>= 1); nodes empty when the two are not connected. Not for concurrent calls."""
+        conformal factors ``w`` (>= 1); nodes empty when the two are not connected. ``bound`` = (s_out, s_in, r, B)
+        of ``heuristic.goal_bound``; by default the global sqrt(``lambda_min``) times the gauge. Not for concurrent
+        calls."""
+        s = math.sqrt(max(lambda_min, 0.0))
+        s_out, s_in, r_in, b_off = (s, s, 0.0, 0.0) if bound is None else bound
         cost, expanded, chain = _astar(g[0], g[1], g[2], w, self.bits, self.mx, self.ex, self.ey, self.step, self.mid,
-                                       self.hx, self.hy, int(source), int(target), math.sqrt(max(lambda_min, 0.0)),
-                                       self.dist, self.key, self.pred, self.pos, self.heap, self.touched)
+                                       self.hx, self.hy, int(source), int(target), float(s_out), float(s_in),
+                                       float(r_in), float(b_off), *self.moves, self.dist, self.key, self.pred, self.pos, self.heap, self.touched)
         return float(cost), int(expanded), chain

@@ -45,6 +45,7 @@ from .planner import _dedupe
 from .map_collision import polyline_clearance as grid_polyline_clearance
 from .map_costs import conformal, map_costs, rho_at
 from .map_field import MAP_FIELD_CUTOFF, field_for, lattice_field, obstacle_field
+from .heuristic import SQRT_LAMBDA_CANDIDATES, deficits, goal_bound
 from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearance
 from .result import PlanResult, failed
 from .smoother import smooth
@@ -84,6 +85,7 @@ class PreparedMap:
     h: np.ndarray | None = None       # bounded H (P, 3), lattice order
     g: tuple = ()
     lambda_min: float = 1.0
+    deficits: tuple | None = None     # (sqrt λ candidates, the field's deficits below each: ``heuristic.goal_bound``)
     timings: dict = field(default_factory=dict)
     crop: tuple = ()                  # cell rows [i0, i1) and columns [j0, j1) planned on (``_crop``)
     band: float = 0.0                 # the distance below which ``clear`` is exact (``map_graph.graph_band``)
@@ -189,6 +191,7 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
         prep.tile_box = (np.minimum.reduceat(pts, starts, axis=0), np.maximum.reduceat(pts, starts, axis=0))
         prep.hc, prep.live = obstacle_field(planner, prep, pts, ranges)
         prep.h, prep.g, prep.lambda_min = lattice_field(planner, lat, prep.hc, prep.live)
+        prep.deficits = (SQRT_LAMBDA_CANDIDATES, deficits(prep.g, prep.usable))   # the search's bound
         prep.timings["field"] = (time.perf_counter() - t2) * 1e3
     prep.timings["total"] = (time.perf_counter() - t0) * 1e3
     return prep
@@ -340,7 +343,7 @@ def refine_on_map(planner, prep: PreparedMap, path) -> PlanResult:
                       np.zeros(2), np.zeros(2))
     start, goal = path[0].copy(), path[-1].copy()
     with single_threaded_blas():
-        tab, h, _, _, undo = field_for(planner, prep, goal)
+        tab, h, _, _, _, undo = field_for(planner, prep, goal)
         try:
             exact = _exact_cost(planner, prep, tab, goal)
             clear_0 = _clearance(prep, path)
@@ -393,7 +396,7 @@ def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float)
     elif problem:
         return fail(*problem, start, goal)
     t0 = time.perf_counter()
-    tab, h, g, lam, undo = field_for(planner, prep, goal)
+    tab, h, g, lam, window, undo = field_for(planner, prep, goal)
     lat = prep.lattice
     try:
         t1 = time.perf_counter()
@@ -404,9 +407,12 @@ def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float)
         grid_path, expanded = None, 0
         if entry is not None:
             s_node, t_node = entry
-            _, expanded, chain = prep.graph.search(g, prep.weight, t_node, s_node, lam)
+            # start -> goal: the goal's windowed term lowers G round the target, where the bound can pay for it
+            bound = goal_bound(lat.half_points[s_node], lat.half_points[t_node], prep.graph.moves, prep.graph.e_max,
+                               prep.graph.e_node, math.sqrt(max(lam, 0.0)), prep.deficits, window)
+            _, expanded, chain = prep.graph.search(g, prep.weight, s_node, t_node, lam, bound)
             if len(chain):
-                grid_path = _dedupe(np.vstack([start, lat.half_points[chain], goal]))
+                grid_path = _dedupe(np.vstack([start, lat.half_points[chain[::-1]], goal]))
         t2 = time.perf_counter()
         timings["search"] = (t2 - t1) * 1e3
         if grid_path is None:

@@ -1,0 +1,127 @@
+"""The map search's A* heuristic: the lattice's own free-space distance, scaled by sqrt(λ_min) (compiled).
+
+On a lattice whose edges are the 8- or 16-neighbourhood offsets (and their doubles), the shortest free-space
+path to a displacement t uses at most two move directions, the two that bracket t's direction: t = a u + b v with
+a, b >= 0, of length a |u| + b |v| (an integer path is no shorter). That length is a norm, the gauge of the polygon
+whose vertices are the unit moves; every move lies on the unit circle, so each move's gauge is its Euclidean
+length. Every edge costs at least sqrt(λ_min)·|δ| under G (``plan.search``: λ_min bounds G's eigenvalues, the
+costs' conformal factors are >= 1), so h(n) = sqrt(λ_min)·gauge(target − n) is admissible and consistent (the
+triangle inequality of a norm), and it is exact in open space under G = I, where the Euclidean bound falls short
+by up to 2.7 % (16 neighbours) or 8 % (8): A* then expands a thin band round the path instead of an ellipse whose
+width grows with the path's length.
+
+The gauge is only a bound for moves along the lattice's directions; the disc search's gate edges (any direction)
+keep the Euclidean bound.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..compile import njit
+
+
+def lattice_moves(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ux, uy, length) of the first-quadrant move directions of a symmetric offset set (dj, di), lattice spacings
+    hx, hy, sorted by angle from +x to +y (one per direction; doubles of an offset are the same direction)."""
+    offs = {(int(dj), int(di)) for dj, di in offsets}
+    if not {(1, 0), (0, 1)} <= offs or any((-dj, di) not in offs or (dj, -di) not in offs for dj, di in offs):
+        raise ValueError(f"the offsets {sorted(offs)} are not a mirror-symmetric neighbourhood with both axes")
+    dirs = {}
+    for dj, di in offs:
+        if dj >= 0 and di >= 0 and (dj, di) != (0, 0):
+            g = math.gcd(dj, di)
+            dirs[(dj // g, di // g)] = (dj // g * hx, di // g * hy)
+    v = sorted(dirs.values(), key=lambda p: math.atan2(p[1], p[0]))
+    ux, uy = np.array([p[0] for p in v]), np.array([p[1] for p in v])
+    return ux, uy, np.hypot(ux, uy)
+
+
+@njit
+def lattice_gauge(dx, dy, ux, uy, un):
+    """The lattice's free-space distance to the displacement (dx, dy): a |u_k| + b |u_k+1| with (|dx|, |dy|) =
+    a u_k + b u_k+1, a, b >= 0, u_k and u_k+1 the first-quadrant moves (``lattice_moves``) that bracket it."""
+    ax, ay = abs(dx), abs(dy)
+    for k in range(len(ux) - 1):
+        c1 = ux[k] * ay - uy[k] * ax                 # a is left of u_k ...
+        c2 = ax * uy[k + 1] - ay * ux[k + 1]         # ... and right of u_k+1
+        if c1 >= 0.0 and c2 >= 0.0:
+            det = ux[k] * uy[k + 1] - uy[k] * ux[k + 1]
+            return (c2 * un[k] + c1 * un[k + 1]) / det
+    return math.sqrt(ax * ax + ay * ay)              # not reached for moves from +x to +y
+
+
+# ---------------------------------------------------------------------------- the bound's scale
+# sqrt(λ_out) candidates: where G's smallest eigenvalue is below a candidate, the bound pays the deficit instead
+SQRT_LAMBDA_CANDIDATES = np.array([0.95, 0.97, 0.98, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9998, 0.9999, 1.0])
+
+
+@njit
+def sqrt_lambda_min(gxx, gxy, gyy):
+    """sqrt of the smaller eigenvalue of [[gxx, gxy], [gxy, gyy]]."""
+    half = 0.5 * (gxx + gyy)
+    d = 0.5 * (gxx - gyy)
+    return math.sqrt(max(half - math.sqrt(d * d + gxy * gxy), 0.0))
+
+
+def sqrt_lambda_mins(gxx, gxy, gyy) -> np.ndarray:
+    """sqrt of the smaller eigenvalue of each [[gxx, gxy], [gxy, gyy]] (arrays)."""
+    half, d = 0.5 * (gxx + gyy), 0.5 * (gxx - gyy)
+    return np.sqrt(np.maximum(half - np.sqrt(d * d + gxy * gxy), 0.0))
+
+
+@njit
+def _deficits(gxx, gxy, gyy, usable, cands):
+    out = np.zeros(len(cands))
+    for n in range(len(gxx)):
+        if usable[n]:
+            s = sqrt_lambda_min(gxx[n], gxy[n], gyy[n])
+            for k in range(len(cands)):
+                if cands[k] > s:
+                    out[k] += cands[k] - s
+    return out
+
+
+def deficits(g: tuple, usable: np.ndarray, cands: np.ndarray = SQRT_LAMBDA_CANDIDATES) -> np.ndarray:
+    """Per candidate c: Σ over the usable nodes of max(0, c − sqrt(λ_min(G_n))), the prepared field's deficits."""
+    return _deficits(g[0], g[1], g[2], np.ascontiguousarray(usable, dtype=np.bool_), cands)
+
+
+@njit
+def _gauges(px, py, tx, ty, ux, uy, un):
+    out = np.empty(len(px))
+    for i in range(len(px)):
+        out[i] = lattice_gauge(px[i] - tx, py[i] - ty, ux, uy, un)
+    return out
+
+
+def goal_bound(source, target, moves, e_max: float, e_node: float, s_min: float, table=None, window=None):
+    """(s_out, s_in, r, B) of the A* bound h(n) = max(0, s_in min(D, r) + s_out max(D − r, 0) − B), D =
+    gauge(n − target): the candidate that makes h(source) largest.
+
+    Every edge's cost is a weighted mean of its points' w sqrt(δᵀGδ) >= sqrt(λ_min(G)) |δ| (weights summing to one,
+    w >= 1). A node n of a path carries at most ``e_node`` of the path's length (``MapGraph.e_node``), so a path
+    whose nodes reach s_out but for deficits d_n costs at least s_out · gauge − e_node Σ d_n (``table`` = (candidates, Σ d_n of the prepared field)). The
+    goal's windowed term (``window`` = (points, sqrt λ_min) of its nodes) lowers G near the goal only: its nodes
+    below s_out lie within r − e_max of the target, so a path leaves the ball D <= r along edges of s_out or more
+    and spends at least min(D, r) of gauge inside it at s_in = the least sqrt λ_min there. Without a table: the
+    global bound (s_min, s_min, 0, 0), the scaled distance of ``plan.search``."""
+    D_s = float(lattice_gauge(source[0] - target[0], source[1] - target[1], *moves))
+    best = (s_min, s_min, 0.0, 0.0)
+    if table is None:
+        return best
+    cands, B = table
+    pts, s_win = window if window is not None else (np.zeros((0, 2)), np.zeros(0))
+    D_win = _gauges(pts[:, 0], pts[:, 1], float(target[0]), float(target[1]), *moves) if len(pts) else np.zeros(0)
+    h_best = s_min * D_s
+    for c, b in zip(cands, e_node * np.asarray(B)):
+        low = s_win < c
+        if low.any():
+            r, s_in = float(D_win[low].max()) + e_max, min(float(c), float(s_win.min()))
+        else:
+            r, s_in = 0.0, float(c)
+        h = s_in * min(D_s, r) + c * max(D_s - r, 0.0) - b
+        if h > h_best:
+            h_best, best = h, (float(c), s_in, r, float(b))
+    return best

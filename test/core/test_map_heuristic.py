@@ -1,0 +1,107 @@
+"""The map search's A* bound (``plan.heuristic``): the lattice gauge is the free-space graph distance, and A* with
+the goal-aware bound returns the cost of a plain Dijkstra on the same graph (the bound is admissible; closed nodes
+are reopened where it is not consistent), also where G is made smaller than 1 at scattered nodes."""
+import math
+
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from metric_planner_ros.core import MetricPlanner
+from metric_planner_ros.core.plan.heuristic import deficits, goal_bound, lattice_gauge, lattice_moves, \
+    sqrt_lambda_mins
+from metric_planner_ros.core.plan.lattice import OFFSETS_8, OFFSETS_16
+from metric_planner_ros.core.plan.map_field import field_for
+from metric_planner_ros.core.research import maps
+
+
+@pytest.mark.parametrize("offsets", [OFFSETS_8, OFFSETS_16], ids=["8", "16"])
+@pytest.mark.parametrize("hx, hy", [(1.0, 1.0), (0.05, 0.05), (0.03, 0.045)])
+def test_the_gauge_is_the_free_space_graph_distance(offsets, hx, hy):
+    # scipy's Dijkstra on an obstacle-free lattice with edge length |δ| (written here, not the planner's graph)
+    n = 25
+    ii, jj = np.mgrid[0:n, 0:n]
+    rows, cols, w = [], [], []
+    for dj, di in offsets:
+        ok = (ii + di >= 0) & (ii + di < n) & (jj + dj >= 0) & (jj + dj < n)
+        rows.append((ii * n + jj)[ok])
+        cols.append(((ii + di) * n + jj + dj)[ok])
+        w.append(np.full(ok.sum(), math.hypot(dj * hx, di * hy)))
+    g = csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n * n, n * n))
+    src = 12 * n + 12
+    dist = dijkstra(g, indices=src)
+    moves = lattice_moves(offsets, hx, hy)
+    # the middle of the lattice: far enough from the edges that no shortest path needs to leave it
+    for i in range(6, 19):
+        for j in range(6, 19):
+            d = lattice_gauge((j - 12) * hx, (i - 12) * hy, *moves)
+            assert d == pytest.approx(dist[i * n + j], rel=1e-12, abs=1e-12)
+            assert d >= math.hypot((j - 12) * hx, (i - 12) * hy) * (1 - 1e-12)     # never below Euclid
+
+
+def test_lattice_moves_refuses_an_asymmetric_neighbourhood():
+    with pytest.raises(ValueError, match="symmetric"):
+        lattice_moves([(1, 0), (0, 1), (1, 1)], 1.0, 1.0)
+
+
+def test_sqrt_lambda_mins_are_the_eigenvalues():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(200, 2, 2))
+    G = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(2)
+    s = sqrt_lambda_mins(G[:, 0, 0], G[:, 0, 1], G[:, 1, 1])
+    assert np.allclose(s, np.sqrt(np.linalg.eigvalsh(G)[:, 0]))
+
+
+def _dijkstra_cost(prep, g, s_node, t_node):
+    """The same graph and edge costs with a zero heuristic: a plain Dijkstra."""
+    return prep.graph.search(g, prep.weight, s_node, t_node, 0.0, (0.0, 0.0, 0.0, 0.0))[0]
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return MetricPlanner.load()
+
+
+@pytest.mark.parametrize("kind, seed, cost_weight", [("blobs", 1, 4.0), ("rooms", 2, 0.0), ("doorways", 3, 4.0)])
+@pytest.mark.parametrize("dent", [False, True], ids=["as_trained", "dented"])
+def test_a_star_with_the_goal_bound_returns_dijkstras_cost(shipped, kind, seed, cost_weight, dent):
+    pl = MetricPlanner.load(cost_weight=cost_weight)
+    m = maps.generate(kind, seed, width=220, height=160, resolution=0.05)
+    prep = pl.prepare_map(m, robot_radius=0.2)
+    rng = np.random.default_rng(seed)
+    if dent:                        # G shrunk to 0.85-0.99 of itself at 0.05% of the nodes: deficits the bound pays
+        k = rng.choice(len(prep.g[0]), len(prep.g[0]) // 2000, replace=False)
+        f = rng.uniform(0.85, 0.99, len(k))
+        for arr in prep.g:
+            arr[k] *= f
+        s = sqrt_lambda_mins(*prep.g)
+        prep.lambda_min = float(np.min(s[prep.usable]) ** 2) * (1 - 1e-9)
+        prep.deficits = (prep.deficits[0], deficits(prep.g, prep.usable))
+    comp = prep.graph.components
+    nodes = np.flatnonzero(prep.usable & (prep.graph.bits != 0))        # nodes with edges
+    lat, checked, tighter = prep.lattice, 0, 0
+    for _ in range(10):
+        s_node = int(rng.choice(nodes))
+        same = nodes[comp[nodes] == comp[s_node]]
+        t_node = int(rng.choice(same))
+        if t_node == s_node:
+            continue
+        goal = lat.half_points[t_node]
+        _, _, g, lam, window, undo = field_for(pl, prep, goal)
+        try:
+            lam = min(lam, prep.lambda_min)
+            bound = goal_bound(lat.half_points[s_node], goal, prep.graph.moves, prep.graph.e_max, prep.graph.e_node,
+                               math.sqrt(lam), prep.deficits, window)
+            cost, expanded, chain = prep.graph.search(g, prep.weight, s_node, t_node, lam, bound)
+            ref = _dijkstra_cost(prep, g, s_node, t_node)
+            plain = prep.graph.search(g, prep.weight, s_node, t_node, lam)      # the global bound
+        finally:
+            undo()
+        assert cost == pytest.approx(ref, rel=1e-9), (kind, s_node, t_node, bound)
+        assert plain[0] == pytest.approx(ref, rel=1e-9)
+        assert chain[0] == t_node and chain[-1] == s_node
+        checked += 1
+        tighter += bound[0] > math.sqrt(lam)
+    assert checked >= 6
+    assert tighter >= 1                     # the bound's candidates are used, not only the global one
