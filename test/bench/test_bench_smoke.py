@@ -80,3 +80,15 @@ def test_peers_verify_against_exact_discs():
     assert r.solved and c.free and c.clearance > 0 and c.ratio >= 1.0
     bad = verify(scene, [[-1, -1], [1, 1]])   # straight through the disc
     assert bad.returned and not bad.free and bad.clearance < 0
+
+
+def test_map_search_bench_reports_its_queries(capsys):
+    from bench import map_search
+    assert map_search.main(["--maps", "rooms:1:90:70:0.05,blobs:2:80:80:0.05"]) == 0
+    rows = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| rooms") or ln.startswith("| blobs")]
+    assert len(rows) == 2
+    for ln in rows:
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        assert int(cells[1]) == 12                                     # every query found and planned
+        med, p90 = (float(v) for v in cells[4].split(" / "))
+        assert 0 < med <= p90                                          # nodes were expanded

@@ -3,12 +3,12 @@
 On a lattice whose edges are the 8- or 16-neighbourhood offsets (and their doubles), the shortest free-space
 path to a displacement t uses at most two move directions, the two that bracket t's direction: t = a u + b v with
 a, b >= 0, of length a |u| + b |v| (an integer path is no shorter). That length is a norm, the gauge of the polygon
-whose vertices are the unit moves; every move lies on the unit circle, so each move's gauge is its Euclidean
-length. Every edge costs at least sqrt(λ_min)·|δ| under G (``plan.search``: λ_min bounds G's eigenvalues, the
-costs' conformal factors are >= 1), so h(n) = sqrt(λ_min)·gauge(target − n) is admissible and consistent (the
-triangle inequality of a norm), and it is exact in open space under G = I, where the Euclidean bound falls short
-by up to 2.7 % (16 neighbours) or 8 % (8): A* then expands a thin band round the path instead of an ellipse whose
-width grows with the path's length.
+whose vertices are the unit moves, and so the largest of one linear form per facet (4 with 16 neighbours, a few
+flops, cheaper than the Euclidean square root); every move lies on the unit circle, so each move's gauge is its
+Euclidean length. Every edge costs at least sqrt(λ_min)·|δ| under G (``plan.search``: λ_min bounds G's
+eigenvalues, the costs' conformal factors are >= 1), so h(n) = sqrt(λ_min)·gauge(target − n) is admissible and
+consistent (the triangle inequality of a norm), and it is exact in open space under G = I, where the Euclidean
+bound falls short by up to 2.7 % (16 neighbours) or 8 % (8).
 
 The gauge is only a bound for moves along the lattice's directions; the disc search's gate edges (any direction)
 keep the Euclidean bound.
@@ -21,10 +21,13 @@ import numpy as np
 
 from ..compile import njit
 
+GAUGE_FORMS = 4          # facets of the unit ball in the first quadrant: 4 with 16 neighbours, 2 with 8 (padded)
 
-def lattice_moves(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(ux, uy, length) of the first-quadrant move directions of a symmetric offset set (dj, di), lattice spacings
-    hx, hy, sorted by angle from +x to +y (one per direction; doubles of an offset are the same direction)."""
+
+def lattice_moves(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray]:
+    """(p, q), ``GAUGE_FORMS`` each: the gauge of a mirror-symmetric offset set (dj, di) at lattice spacings hx, hy as the largest of the
+    linear forms p_k |dx| + q_k |dy|, one per pair of neighbouring first-quadrant move directions u_k, u_k+1 (the
+    form that is 1 on the segment u_k / |u_k| .. u_k+1 / |u_k+1|, a facet of the unit ball)."""
     offs = {(int(dj), int(di)) for dj, di in offsets}
     if not {(1, 0), (0, 1)} <= offs or any((-dj, di) not in offs or (dj, -di) not in offs for dj, di in offs):
         raise ValueError(f"the offsets {sorted(offs)} are not a mirror-symmetric neighbourhood with both axes")
@@ -35,21 +38,27 @@ def lattice_moves(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray
             dirs[(dj // g, di // g)] = (dj // g * hx, di // g * hy)
     v = sorted(dirs.values(), key=lambda p: math.atan2(p[1], p[0]))
     ux, uy = np.array([p[0] for p in v]), np.array([p[1] for p in v])
-    return ux, uy, np.hypot(ux, uy)
+    un = np.hypot(ux, uy)
+    # t = a u_k + b u_k+1: a = (t_x uy_k+1 - t_y ux_k+1) / det, b = (ux_k t_y - uy_k t_x) / det
+    det = ux[:-1] * uy[1:] - uy[:-1] * ux[1:]
+    p = (uy[1:] * un[:-1] - uy[:-1] * un[1:]) / det
+    q = (ux[:-1] * un[1:] - ux[1:] * un[:-1]) / det
+    if len(p) > GAUGE_FORMS:
+        raise ValueError(f"{len(p)} facets: the search's bound takes at most {GAUGE_FORMS}")
+    pad = GAUGE_FORMS - len(p)                         # repeated forms change no max; the search unrolls four
+    return np.concatenate([p, np.repeat(p[-1:], pad)]), np.concatenate([q, np.repeat(q[-1:], pad)])
 
 
 @njit
-def lattice_gauge(dx, dy, ux, uy, un):
+def lattice_gauge(dx, dy, p, q):
     """The lattice's free-space distance to the displacement (dx, dy): a |u_k| + b |u_k+1| with (|dx|, |dy|) =
-    a u_k + b u_k+1, a, b >= 0, u_k and u_k+1 the first-quadrant moves (``lattice_moves``) that bracket it."""
+    a u_k + b u_k+1, a, b >= 0, over the two first-quadrant moves that bracket it, which is the largest of the
+    forms p_k |dx| + q_k |dy| (``lattice_moves``: a convex polygon's gauge is the max over its facets)."""
     ax, ay = abs(dx), abs(dy)
-    for k in range(len(ux) - 1):
-        c1 = ux[k] * ay - uy[k] * ax                 # a is left of u_k ...
-        c2 = ax * uy[k + 1] - ay * ux[k + 1]         # ... and right of u_k+1
-        if c1 >= 0.0 and c2 >= 0.0:
-            det = ux[k] * uy[k + 1] - uy[k] * ux[k + 1]
-            return (c2 * un[k] + c1 * un[k + 1]) / det
-    return math.sqrt(ax * ax + ay * ay)              # not reached for moves from +x to +y
+    best = 0.0
+    for k in range(len(p)):
+        best = max(best, p[k] * ax + q[k] * ay)
+    return best
 
 
 # ---------------------------------------------------------------------------- the bound's scale
@@ -89,31 +98,35 @@ def deficits(g: tuple, usable: np.ndarray, cands: np.ndarray = SQRT_LAMBDA_CANDI
 
 
 @njit
-def _gauges(px, py, tx, ty, ux, uy, un):
+def _gauges(px, py, tx, ty, gp, gq):
     out = np.empty(len(px))
     for i in range(len(px)):
-        out[i] = lattice_gauge(px[i] - tx, py[i] - ty, ux, uy, un)
+        out[i] = lattice_gauge(px[i] - tx, py[i] - ty, gp, gq)
     return out
 
 
-def goal_bound(source, target, moves, e_max: float, e_node: float, s_min: float, table=None, window=None):
-    """(s_out, s_in, r, B) of the A* bound h(n) = max(0, s_in min(D, r) + s_out max(D − r, 0) − B), D =
-    gauge(n − target): the candidate that makes h(source) largest.
+def goal_bound(start, goal, moves, e_max: float, e_node: float, s_min: float, table=None, window=None):
+    """(s_out, s_in, r, B) of the A* bound h(n) = max(0, s_out D − (s_out − s_in) min(D, 2 r) − B), D =
+    gauge(n − the search's target), for a search between ``start`` and ``goal`` in either direction: the
+    candidate s_out that makes h largest at the search's other end.
 
-    Every edge's cost is a weighted mean of its points' w sqrt(δᵀGδ) >= sqrt(λ_min(G)) |δ| (weights summing to one,
-    w >= 1). A node n of a path carries at most ``e_node`` of the path's length (``MapGraph.e_node``), so a path
-    whose nodes reach s_out but for deficits d_n costs at least s_out · gauge − e_node Σ d_n (``table`` = (candidates, Σ d_n of the prepared field)). The
-    goal's windowed term (``window`` = (points, sqrt λ_min) of its nodes) lowers G near the goal only: its nodes
-    below s_out lie within r − e_max of the target, so a path leaves the ball D <= r along edges of s_out or more
-    and spends at least min(D, r) of gauge inside it at s_in = the least sqrt λ_min there. Without a table: the
+    Every edge's cost is a weighted mean of its points' w sqrt(δᵀGδ) >= sqrt(λ_min(G)) |δ| (weights summing to
+    one, w >= 1). A node n of a path carries at most ``e_node`` of the path's length (``MapGraph.e_node``), so a
+    path whose nodes reach s_out but for deficits d_n costs at least s_out · gauge − e_node Σ d_n (``table`` =
+    (candidates, Σ d_n of the prepared field)). The goal's windowed term (``window`` = (points, sqrt λ_min) of its
+    nodes) lowers G near the goal only: its nodes below s_out lie in the gauge ball of radius r − e_max round the
+    goal, so a path is at s_out or more but for a length L_in inside the ball (at s_in, the least sqrt λ_min
+    there; the other nodes in it are among the deficits). Its cost is at least s_in (L_in + L_out) + (s_out −
+    s_in) L_out − B, and L_out >= d_n + d_t (its gauge distances to the ball) when it enters the ball: so at least
+    s_out D − (s_out − s_in) max(0, D − d_n − d_t) − B, and D − d_n − d_t <= 2 r. Without a table: the
     global bound (s_min, s_min, 0, 0), the scaled distance of ``plan.search``."""
-    D_s = float(lattice_gauge(source[0] - target[0], source[1] - target[1], *moves))
+    D_s = float(lattice_gauge(start[0] - goal[0], start[1] - goal[1], *moves))
     best = (s_min, s_min, 0.0, 0.0)
     if table is None:
         return best
     cands, B = table
     pts, s_win = window if window is not None else (np.zeros((0, 2)), np.zeros(0))
-    D_win = _gauges(pts[:, 0], pts[:, 1], float(target[0]), float(target[1]), *moves) if len(pts) else np.zeros(0)
+    D_win = _gauges(pts[:, 0], pts[:, 1], float(goal[0]), float(goal[1]), *moves) if len(pts) else np.zeros(0)
     h_best = s_min * D_s
     for c, b in zip(cands, e_node * np.asarray(B)):
         low = s_win < c
@@ -121,7 +134,7 @@ def goal_bound(source, target, moves, e_max: float, e_node: float, s_min: float,
             r, s_in = float(D_win[low].max()) + e_max, min(float(c), float(s_win.min()))
         else:
             r, s_in = 0.0, float(c)
-        h = s_in * min(D_s, r) + c * max(D_s - r, 0.0) - b
+        h = c * D_s - (c - s_in) * min(D_s, 2.0 * r) - b
         if h > h_best:
             h_best, best = h, (float(c), s_in, r, float(b))
     return best

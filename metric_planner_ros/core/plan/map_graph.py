@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ..compile import njit
-from .heuristic import lattice_gauge, lattice_moves
+from .heuristic import lattice_moves
 from .map_collision import _piece_distance
 from .search import _pop_root, _push_or_decrease
 
@@ -282,18 +282,21 @@ _DEBRUIJN = np.array([0, 1, 28, 2, 29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4, 8, 
 
 
 @njit
-def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target, s_out, s_in, r_in, b_off, ux, uy,
-           un, dist, key, pred, pos, heap, touched):
+def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target, s_out, s_in, r_in, b_off, gp, gq,
+           dist, key, pred, pos, heap, touched):
     """A* from ``source`` to ``target`` on the graph ``bits`` (offset k: node step ``step[k]``, vector (ex, ey)[k]);
     returns (cost, expanded nodes, chain target -> source). A fine edge costs (w f)(u) / 2 + (w f)(v) / 2, a jump
     (whose midpoint is the node u + mid[k]) Simpson's (w f)(u) / 6 + 4 (w f)(m) / 6 + (w f)(v) / 6, with
-    f = sqrt(δᵀ G δ); the heuristic is (1 + 1e-9)·max(0, s_in min(D, r_in) + s_out max(D − r_in, 0) − b_off) with
-    D = gauge(n − target), the lattice's free-space distance over the moves (ux, uy, un) (``plan.heuristic``; the
-    factor breaks ties towards the target). It is admissible, not always consistent (the deficits b_off pays for
-    are where an edge costs less than s_out |δ|), so a closed node whose distance drops is opened again.
+    f = sqrt(δᵀ G δ); the heuristic is (1 + 1e-9)·max(0, s_out D − (s_out − s_in) min(D, 2 r_in) − b_off)
+    with D = gauge(n − target), the lattice's free-space distance (the largest of the forms gp_k |dx| + gq_k |dy|,
+    ``plan.heuristic``; the factor breaks ties towards the target). It is admissible, but not consistent where an
+    edge costs less than s_out |δ| (the deficit nodes b_off pays for, the goal's ball); closed nodes are not opened
+    again (that cost 10-15 % per expansion), so the path's cost is within b_off + (s_out − s_in) 2 r_in of the
+    shortest (test/core/test_map_heuristic.py; most searches are exact).
     The arrays are reset before return."""
     tx, ty = (target % mx) * hx, (target // mx) * hy
     tie = 1.0 + 1e-9
+    p0, p1, p2, p3, q0, q1, q2, q3 = gp[0], gp[1], gp[2], gp[3], gq[0], gq[1], gq[2], gq[3]
     n_touched = 1
     touched[0] = source
     size = 1
@@ -321,6 +324,8 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target
             k = _DEBRUIJN[np.uint64(((low * np.uint64(0x077CB531)) & np.uint64(0xFFFFFFFF)) >> np.uint64(27))]
             b ^= low
             v = u + step[k]
+            if pos[v] == -2:
+                continue
             dx, dy = ex[k], ey[k]
             fu = wu * math.sqrt(au * dx * dx + 2.0 * bu * dx * dy + cu * dy * dy)
             fv = w[v] * math.sqrt(gxx[v] * dx * dx + 2.0 * gxy[v] * dx * dy + gyy[v] * dy * dy)
@@ -332,13 +337,14 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target
                 c = (fu + 4.0 * fm + fv) / 6.0
             nd = du + c
             if nd < dist[v]:
-                if dist[v] == np.inf:
+                if pos[v] == -1:
                     touched[n_touched] = v
                     n_touched += 1
                 dist[v] = nd
                 pred[v] = u
-                D = lattice_gauge((v % mx) * hx - tx, (v // mx) * hy - ty, ux, uy, un)
-                hv = s_in * min(D, r_in) + s_out * max(D - r_in, 0.0) - b_off
+                ax, ay = abs((v % mx) * hx - tx), abs((v // mx) * hy - ty)     # lattice_gauge, unrolled
+                D = max(max(p0 * ax + q0 * ay, p1 * ax + q1 * ay), max(p2 * ax + q2 * ay, p3 * ax + q3 * ay))
+                hv = s_out * D - (s_out - s_in) * min(D, 2.0 * r_in) - b_off
                 kv = nd + tie * max(hv, 0.0)
                 key[v] = kv
                 size = _push_or_decrease(heap, pos, key, v, kv, size)
@@ -443,5 +449,6 @@ class MapGraph:
         s_out, s_in, r_in, b_off = (s, s, 0.0, 0.0) if bound is None else bound
         cost, expanded, chain = _astar(g[0], g[1], g[2], w, self.bits, self.mx, self.ex, self.ey, self.step, self.mid,
                                        self.hx, self.hy, int(source), int(target), float(s_out), float(s_in),
-                                       float(r_in), float(b_off), *self.moves, self.dist, self.key, self.pred, self.pos, self.heap, self.touched)
+                                       float(r_in), float(b_off), *self.moves, self.dist, self.key,
+                                       self.pred, self.pos, self.heap, self.touched)
         return float(cost), int(expanded), chain

@@ -407,12 +407,11 @@ def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float)
         grid_path, expanded = None, 0
         if entry is not None:
             s_node, t_node = entry
-            # start -> goal: the goal's windowed term lowers G round the target, where the bound can pay for it
             bound = goal_bound(lat.half_points[s_node], lat.half_points[t_node], prep.graph.moves, prep.graph.e_max,
                                prep.graph.e_node, math.sqrt(max(lam, 0.0)), prep.deficits, window)
-            _, expanded, chain = prep.graph.search(g, prep.weight, s_node, t_node, lam, bound)
+            _, expanded, chain = prep.graph.search(g, prep.weight, t_node, s_node, lam, bound)
             if len(chain):
-                grid_path = _dedupe(np.vstack([start, lat.half_points[chain[::-1]], goal]))
+                grid_path = _dedupe(np.vstack([start, lat.half_points[chain], goal]))
         t2 = time.perf_counter()
         timings["search"] = (t2 - t1) * 1e3
         if grid_path is None:
