@@ -210,3 +210,23 @@ def test_cli_plans_on_a_map(tmp_path):
     bad = subprocess.run(cmd + ["--queries", str(tmp_path / "missing.yaml")], capture_output=True, text=True,
                          timeout=300)
     assert bad.returncode == 2 and "not found" in bad.stderr
+
+
+def test_a_smoothed_path_that_falls_short_of_the_margin_is_smoothed_again(sandbox):
+    # python -m bench.maps, sandbox query 5: the first smoothing came 0.0017 m from a corner (margin 0.002) and the
+    # 3 % longer grid path was returned; the second, with a wider guard, is kept. 2.4919 m: the bench's
+    # 16-neighbour map-resolution optimum between these two cell centres (scipy Dijkstra, bench.map_geometry).
+    from metric_planner_ros.core.plan import map_planner
+    pl = MetricPlanner.load(cost_weight=0.0)
+    prep = pl.prepare_map(sandbox, robot_radius=ROBOT)
+    guards = []
+    real = map_planner.smooth
+    map_planner.smooth = lambda *a, **k: guards.append(a[6]) or real(*a, **k)
+    try:
+        a, b = (np.array(sandbox.map_to_world(*divmod(c, sandbox.width)[::-1])) for c in (73927, 90069))
+        r = pl.plan_map(prep, a, b)                             # cell centres, as the bench computes them
+    finally:
+        map_planner.smooth = real
+    assert r.success and r.refined and r.clearance > pl.guard_margin
+    assert len(guards) == 2 and guards[1] > guards[0]          # it took the second smoothing
+    assert r.length <= 1.02 * 2.4919 and dense_clearance_ok(r.path, sandbox, ROBOT)

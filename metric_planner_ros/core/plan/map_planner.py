@@ -50,6 +50,7 @@ from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearan
 from .result import PlanResult, failed
 from .smoother import smooth
 
+MAP_REFINE_RETRY = 0.25      # cells: the smoother's guard margin grown by this when its result came too close
 MAP_REFINE_POINTS = 2048     # the smoother's point budget on maps: about one point per graph node of the path
 # The choices below and the measurements behind them: docs/DESIGN.md, "Planning on maps".
 MAP_MAX_DISC_RADIUS = 0.5    # m: larger discs than the training scenes' radii gave one trained model saturated fields
@@ -318,17 +319,25 @@ def _inside(m: OccupancyMap, path: np.ndarray) -> bool:
 
 def _refined(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray, margin: float, exact):
     """The smoother from ``path`` (endpoints fixed) on the map's field: (path, exact cost, clearance) when it stays
-    in the map and clears the obstacles by more than ``margin``, else None."""
+    in the map and clears the obstacles by more than ``margin``, else None. The smoother keeps its points off the
+    obstacles by the lattice's bilinear distance, which can overstate the exact one by a fraction of a cell at a
+    corner: a result that falls short of ``margin`` is smoothed once more from the same path with the guard margin
+    grown by ``MAP_REFINE_RETRY`` cells (else the grid path, up to a few % longer, would be returned)."""
     if not (planner.refine and planner.refine_iters > 0 and len(path) > 2):
         return None
     points = max(planner.refine_points, min(MAP_REFINE_POINTS, len(path)))
     s_lat, s_h, s_d, s_l = _smoother_field(prep, h, path, 2 * prep.lattice.max_edge)
-    cand = smooth(s_lat, s_h, path, np.zeros((0, 3)), planner.refine_iters, 1, planner.guard_margin, points,
-                  s_d if planner.guard else None, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
-    if cand is None or not _inside(prep.map, cand):
-        return None
-    c = _clearance(prep, cand)
-    return (cand, exact(cand), c) if c > margin else None
+    for guard in (planner.guard_margin, planner.guard_margin + MAP_REFINE_RETRY * prep.map.resolution):
+        cand = smooth(s_lat, s_h, path, np.zeros((0, 3)), planner.refine_iters, 1, guard, points,
+                      s_d if planner.guard else None, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
+        if cand is None or not _inside(prep.map, cand):
+            return None
+        c = _clearance(prep, cand)
+        if c > margin:
+            return cand, exact(cand), c
+        if not planner.guard:
+            return None
+    return None
 
 
 def refine_on_map(planner, prep: PreparedMap, path) -> PlanResult:
