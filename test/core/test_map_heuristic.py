@@ -54,6 +54,18 @@ def test_sqrt_lambda_mins_are_the_eigenvalues():
     assert np.allclose(s, np.sqrt(np.linalg.eigvalsh(G)[:, 0]))
 
 
+def test_deficits_sum_each_candidates_shortfall_over_the_usable_nodes():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(500, 2, 2)) * 0.2
+    G = np.eye(2) * rng.uniform(0.9, 1.05, (500, 1, 1)) + a @ a.transpose(0, 2, 1) * 0.05
+    g = (G[:, 0, 0].copy(), G[:, 0, 1].copy(), G[:, 1, 1].copy())
+    usable = rng.random(500) < 0.7
+    cands = np.array([0.9, 0.95, 0.97, 0.99, 1.0, 1.02])
+    s = np.sqrt(np.linalg.eigvalsh(G)[:, 0])[usable]
+    ref = np.array([np.maximum(c - s, 0.0).sum() for c in cands])
+    assert np.allclose(deficits(g, usable, cands), ref, rtol=1e-12, atol=1e-12)
+
+
 def _dijkstra_cost(prep, g, s_node, t_node):
     """The same graph and edge costs with a zero heuristic: a plain Dijkstra."""
     return prep.graph.search(g, prep.weight, s_node, t_node, 0.0, (0.0, 0.0, 0.0, 0.0))[0]

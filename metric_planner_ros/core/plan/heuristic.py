@@ -86,14 +86,16 @@ def _deficits(gxx, gxy, gyy, usable, cands):
     for n in range(len(gxx)):
         if usable[n]:
             s = sqrt_lambda_min(gxx[n], gxy[n], gyy[n])
-            for k in range(len(cands)):
-                if cands[k] > s:
-                    out[k] += cands[k] - s
+            for k in range(len(cands) - 1, -1, -1):   # ascending candidates: stop at the first one below s
+                if cands[k] <= s:
+                    break
+                out[k] += cands[k] - s
     return out
 
 
 def deficits(g: tuple, usable: np.ndarray, cands: np.ndarray = SQRT_LAMBDA_CANDIDATES) -> np.ndarray:
-    """Per candidate c: Σ over the usable nodes of max(0, c − sqrt(λ_min(G_n))), the prepared field's deficits."""
+    """Per candidate c (ascending): Σ over the usable nodes of max(0, c − sqrt(λ_min(G_n))), the prepared field's
+    deficits."""
     return _deficits(g[0], g[1], g[2], np.ascontiguousarray(usable, dtype=np.bool_), cands)
 
 
