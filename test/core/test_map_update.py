@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from metric_planner_ros.core import MetricPlanner
+from metric_planner_ros.core.plan.heuristic import deficits
 from metric_planner_ros.core.research import maps
 from metric_planner_ros.core.world.costmap import costmap_from_grid, costmap_grid_data, with_inflation
 from metric_planner_ros.core.world.occupancy import OccupancyMap
@@ -50,6 +51,8 @@ def test_an_update_gives_the_graph_of_a_fresh_preparation(planner, kind, seed, r
     nodes = np.flatnonzero(fresh.graph.bits != 0)
     assert same_partition(up.graph.components, fresh.graph.components, nodes)
     assert np.array_equal(up.weight, fresh.weight)                 # Nav2's inflation of the new cells
+    # the field stays (a fresh preparation's comes from the new cover): the bound's deficits follow the new cells
+    assert np.allclose(up.deficits[1], deficits(up.g, up.usable, up.deficits[0]), rtol=1e-12, atol=0)
     rng = np.random.default_rng(seed)
     for _ in range(6):                                            # and it plans on the new cells
         a, b = up.lattice.half_points[rng.choice(nodes, 2)]

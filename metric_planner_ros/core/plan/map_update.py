@@ -33,6 +33,7 @@ from scipy import ndimage
 from ..world.costmap import inflation_costs, normalized_costs
 from ..world.grid_geometry import GridGeometry
 from ..world.occupancy import OccupancyMap
+from .heuristic import deficits
 from .map_graph import EXACT, cell_distance2, node_clearance
 from .map_costs import conformal
 from .map_planner import MAP_CROP_MARGIN, PreparedMap, _crop
@@ -76,6 +77,8 @@ def update_map(planner, prep: PreparedMap, m: OccupancyMap) -> PreparedMap | Non
         prep.graph.update(prep.clear, window)
     if n_changed:
         prep.graph.relabel()
+        if prep.deficits is not None:                # the search's bound counts the usable nodes' deficits
+            prep.deficits = (prep.deficits[0], deficits(prep.g, prep.usable, prep.deficits[0]))
     if prep.lnrho is not None:
         _update_costs(planner, prep, m, changed)
     prep.map = m
