@@ -49,16 +49,13 @@ def lattice_moves(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray
     return np.concatenate([p, np.repeat(p[-1:], pad)]), np.concatenate([q, np.repeat(q[-1:], pad)])
 
 
-@njit
 def lattice_gauge(dx, dy, p, q):
-    """The lattice's free-space distance to the displacement (dx, dy): a |u_k| + b |u_k+1| with (|dx|, |dy|) =
-    a u_k + b u_k+1, a, b >= 0, over the two first-quadrant moves that bracket it, which is the largest of the
-    forms p_k |dx| + q_k |dy| (``lattice_moves``: a convex polygon's gauge is the max over its facets)."""
-    ax, ay = abs(dx), abs(dy)
-    best = 0.0
-    for k in range(len(p)):
-        best = max(best, p[k] * ax + q[k] * ay)
-    return best
+    """The lattice's free-space distance to the displacement (dx, dy) (scalars or arrays): a |u_k| + b |u_k+1| with
+    (|dx|, |dy|) = a u_k + b u_k+1, a, b >= 0, over the two first-quadrant moves that bracket it, which is the
+    largest of the forms p_k |dx| + q_k |dy| (``lattice_moves``: a convex polygon's gauge is the max over its
+    facets). The reference; the map search unrolls the same four forms (``map_graph._astar``)."""
+    ax, ay = np.abs(np.asarray(dx, float))[..., None], np.abs(np.asarray(dy, float))[..., None]
+    return np.max(ax * p + ay * q, axis=-1)
 
 
 # ---------------------------------------------------------------------------- the bound's scale
@@ -99,14 +96,6 @@ def deficits(g: tuple, usable: np.ndarray, cands: np.ndarray = SQRT_LAMBDA_CANDI
     return _deficits(g[0], g[1], g[2], np.ascontiguousarray(usable, dtype=np.bool_), cands)
 
 
-@njit
-def _gauges(px, py, tx, ty, gp, gq):
-    out = np.empty(len(px))
-    for i in range(len(px)):
-        out[i] = lattice_gauge(px[i] - tx, py[i] - ty, gp, gq)
-    return out
-
-
 def goal_bound(start, goal, moves, e_max: float, e_node: float, s_min: float, table=None, window=None):
     """(s_out, s_in, r, B) of the A* bound h(n) = max(0, s_out D − (s_out − s_in) min(D, 2 r) − B), D =
     gauge(n − the search's target), for a search between ``start`` and ``goal`` in either direction: the
@@ -122,13 +111,13 @@ def goal_bound(start, goal, moves, e_max: float, e_node: float, s_min: float, ta
     s_in) L_out − B, and L_out >= d_n + d_t (its gauge distances to the ball) when it enters the ball: so at least
     s_out D − (s_out − s_in) max(0, D − d_n − d_t) − B, and D − d_n − d_t <= 2 r. Without a table: the
     global bound (s_min, s_min, 0, 0), the scaled distance of ``plan.search``."""
-    D_s = float(lattice_gauge(start[0] - goal[0], start[1] - goal[1], *moves))
+    D_s = float(lattice_gauge(start[0] - goal[0], start[1] - goal[1], *moves))      # numpy: no kernel to load
     best = (s_min, s_min, 0.0, 0.0)
     if table is None:
         return best
     cands, B = table
     pts, s_win = window if window is not None else (np.zeros((0, 2)), np.zeros(0))
-    D_win = _gauges(pts[:, 0], pts[:, 1], float(goal[0]), float(goal[1]), *moves) if len(pts) else np.zeros(0)
+    D_win = lattice_gauge(pts[:, 0] - goal[0], pts[:, 1] - goal[1], *moves)
     h_best = s_min * D_s
     for c, b in zip(cands, e_node * np.asarray(B)):
         low = s_win < c
