@@ -10,7 +10,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from metric_planner_ros.core import MetricPlanner
-from metric_planner_ros.core.plan.heuristic import deficits, goal_bound, lattice_gauge, lattice_moves, \
+from metric_planner_ros.core.plan.heuristic import deficits, gauge_forms, goal_bound, lattice_gauge, \
     sqrt_lambda_mins
 from metric_planner_ros.core.plan.lattice import OFFSETS_8, OFFSETS_16
 from metric_planner_ros.core.plan.map_field import field_for
@@ -32,18 +32,18 @@ def test_the_gauge_is_the_free_space_graph_distance(offsets, hx, hy):
     g = csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n * n, n * n))
     src = 12 * n + 12
     dist = dijkstra(g, indices=src)
-    moves = lattice_moves(offsets, hx, hy)
+    forms = gauge_forms(offsets, hx, hy)
     # the middle of the lattice: far enough from the edges that no shortest path needs to leave it
     for i in range(6, 19):
         for j in range(6, 19):
-            d = lattice_gauge((j - 12) * hx, (i - 12) * hy, *moves)
+            d = lattice_gauge((j - 12) * hx, (i - 12) * hy, *forms)
             assert d == pytest.approx(dist[i * n + j], rel=1e-12, abs=1e-12)
             assert d >= math.hypot((j - 12) * hx, (i - 12) * hy) * (1 - 1e-12)     # never below Euclid
 
 
-def test_lattice_moves_refuses_an_asymmetric_neighbourhood():
+def test_gauge_forms_refuses_an_asymmetric_neighbourhood():
     with pytest.raises(ValueError, match="symmetric"):
-        lattice_moves([(1, 0), (0, 1), (1, 1)], 1.0, 1.0)
+        gauge_forms([(1, 0), (0, 1), (1, 1)], 1.0, 1.0)
 
 
 def test_sqrt_lambda_mins_are_the_eigenvalues():
@@ -90,7 +90,7 @@ def test_a_star_with_the_goal_bound_returns_dijkstras_cost(shipped, kind, seed, 
             arr[k] *= f
         s = sqrt_lambda_mins(*prep.g)
         prep.lambda_min = float(np.min(s[prep.usable]) ** 2) * (1 - 1e-9)
-        prep.deficits = (prep.deficits[0], deficits(prep.g, prep.usable))
+        prep.deficits = deficits(prep.g, prep.usable)
     comp = prep.graph.components
     nodes = np.flatnonzero(prep.usable & (prep.graph.bits != 0))        # nodes with edges
     lat, checked, tighter, exact = prep.lattice, 0, 0, 0
@@ -104,8 +104,7 @@ def test_a_star_with_the_goal_bound_returns_dijkstras_cost(shipped, kind, seed, 
         _, _, g, lam, window, undo = field_for(pl, prep, goal)
         try:
             lam = min(lam, prep.lambda_min)
-            bound = goal_bound(lat.half_points[s_node], goal, prep.graph.moves, prep.graph.e_max, prep.graph.e_node,
-                               math.sqrt(lam), prep.deficits, window)
+            bound = goal_bound(lat.half_points[s_node], goal, prep.graph, math.sqrt(lam), prep.deficits, window)
             ref = _dijkstra_cost(prep, g, s_node, t_node)
             # the planner searches goal -> start; the bound holds either way
             for a, z in ((t_node, s_node), (s_node, t_node)):

@@ -52,7 +52,7 @@ def test_an_update_gives_the_graph_of_a_fresh_preparation(planner, kind, seed, r
     assert same_partition(up.graph.components, fresh.graph.components, nodes)
     assert np.array_equal(up.weight, fresh.weight)                 # Nav2's inflation of the new cells
     # the field stays (a fresh preparation's comes from the new cover): the bound's deficits follow the new cells
-    assert np.allclose(up.deficits[1], deficits(up.g, up.usable, up.deficits[0]), rtol=1e-12, atol=0)
+    assert np.allclose(up.deficits, deficits(up.g, up.usable), rtol=1e-12, atol=0)
     rng = np.random.default_rng(seed)
     for _ in range(6):                                            # and it plans on the new cells
         a, b = up.lattice.half_points[rng.choice(nodes, 2)]

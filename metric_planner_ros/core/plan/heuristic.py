@@ -24,10 +24,11 @@ from ..compile import njit
 GAUGE_FORMS = 4          # facets of the unit ball in the first quadrant: 4 with 16 neighbours, 2 with 8 (padded)
 
 
-def lattice_moves(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray]:
-    """(p, q), ``GAUGE_FORMS`` each: the gauge of a mirror-symmetric offset set (dj, di) at lattice spacings hx, hy as the largest of the
-    linear forms p_k |dx| + q_k |dy|, one per pair of neighbouring first-quadrant move directions u_k, u_k+1 (the
-    form that is 1 on the segment u_k / |u_k| .. u_k+1 / |u_k+1|, a facet of the unit ball)."""
+def gauge_forms(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray]:
+    """(p, q), ``GAUGE_FORMS`` each: the gauge of a mirror-symmetric offset set (dj, di) at lattice spacings hx, hy
+    as the largest of the linear forms p_k |dx| + q_k |dy|, one per pair of neighbouring first-quadrant move
+    directions u_k, u_k+1 (the form that is 1 on the segment u_k / |u_k| .. u_k+1 / |u_k+1|, a facet of the unit
+    ball)."""
     offs = {(int(dj), int(di)) for dj, di in offsets}
     if not {(1, 0), (0, 1)} <= offs or any((-dj, di) not in offs or (dj, -di) not in offs for dj, di in offs):
         raise ValueError(f"the offsets {sorted(offs)} are not a mirror-symmetric neighbourhood with both axes")
@@ -52,7 +53,7 @@ def lattice_moves(offsets, hx: float, hy: float) -> tuple[np.ndarray, np.ndarray
 def lattice_gauge(dx, dy, p, q):
     """The lattice's free-space distance to the displacement (dx, dy) (scalars or arrays): a |u_k| + b |u_k+1| with
     (|dx|, |dy|) = a u_k + b u_k+1, a, b >= 0, over the two first-quadrant moves that bracket it, which is the
-    largest of the forms p_k |dx| + q_k |dy| (``lattice_moves``: a convex polygon's gauge is the max over its
+    largest of the forms p_k |dx| + q_k |dy| (``gauge_forms``: a convex polygon's gauge is the max over its
     facets). The reference; the map search unrolls the same four forms (``map_graph._astar``)."""
     ax, ay = np.abs(np.asarray(dx, float))[..., None], np.abs(np.asarray(dy, float))[..., None]
     return np.max(ax * p + ay * q, axis=-1)
@@ -96,33 +97,34 @@ def deficits(g: tuple, usable: np.ndarray, cands: np.ndarray = SQRT_LAMBDA_CANDI
     return _deficits(g[0], g[1], g[2], np.ascontiguousarray(usable, dtype=np.bool_), cands)
 
 
-def goal_bound(start, goal, moves, e_max: float, e_node: float, s_min: float, table=None, window=None):
+def goal_bound(start, goal, graph, s_min: float, deficit_sums=None, window=None):
     """(s_out, s_in, r, B) of the A* bound h(n) = max(0, s_out D − (s_out − s_in) min(D, 2 r) − B), D =
     gauge(n − the search's target), for a search between ``start`` and ``goal`` in either direction: the
     candidate s_out that makes h largest at the search's other end.
 
     Every edge's cost is a weighted mean of its points' w sqrt(δᵀGδ) >= sqrt(λ_min(G)) |δ| (weights summing to
-    one, w >= 1). A node n of a path carries at most ``e_node`` of the path's length (``MapGraph.e_node``), so a
-    path whose nodes reach s_out but for deficits d_n costs at least s_out · gauge − e_node Σ d_n (``table`` =
-    (candidates, Σ d_n of the prepared field)). The goal's windowed term (``window`` = (points, sqrt λ_min) of its
+    one, w >= 1). A node n of a path carries at most e_node of the path's length (``graph.e_node``, a
+    ``MapGraph``: its gauge forms, longest edge e_max and e_node), so a path whose nodes reach s_out but for
+    deficits d_n costs at least s_out · gauge − e_node Σ d_n (``deficit_sums``: Σ d_n of the prepared field per
+    ``SQRT_LAMBDA_CANDIDATES``, from ``deficits``). The goal's windowed term (``window`` = (points, sqrt λ_min) of its
     nodes) lowers G near the goal only: its nodes below s_out lie in the gauge ball of radius r − e_max round the
     goal, so a path is at s_out or more but for a length L_in inside the ball (at s_in, the least sqrt λ_min
     there; the other nodes in it are among the deficits). Its cost is at least s_in (L_in + L_out) + (s_out −
     s_in) L_out − B, and L_out >= d_n + d_t (its gauge distances to the ball) when it enters the ball: so at least
-    s_out D − (s_out − s_in) max(0, D − d_n − d_t) − B, and D − d_n − d_t <= 2 r. Without a table: the
+    s_out D − (s_out − s_in) max(0, D − d_n − d_t) − B, and D − d_n − d_t <= 2 r. Without the sums: the
     global bound (s_min, s_min, 0, 0), the scaled distance of ``plan.search``."""
-    D_s = float(lattice_gauge(start[0] - goal[0], start[1] - goal[1], *moves))      # numpy: no kernel to load
+    forms = graph.gauge_forms
+    D_s = float(lattice_gauge(start[0] - goal[0], start[1] - goal[1], *forms))      # numpy: no kernel to load
     best = (s_min, s_min, 0.0, 0.0)
-    if table is None:
+    if deficit_sums is None:
         return best
-    cands, B = table
     pts, s_win = window if window is not None else (np.zeros((0, 2)), np.zeros(0))
-    D_win = lattice_gauge(pts[:, 0] - goal[0], pts[:, 1] - goal[1], *moves)
+    D_win = lattice_gauge(pts[:, 0] - goal[0], pts[:, 1] - goal[1], *forms)
     h_best = s_min * D_s
-    for c, b in zip(cands, e_node * np.asarray(B)):
+    for c, b in zip(SQRT_LAMBDA_CANDIDATES, graph.e_node * np.asarray(deficit_sums)):
         low = s_win < c
         if low.any():
-            r, s_in = float(D_win[low].max()) + e_max, min(float(c), float(s_win.min()))
+            r, s_in = float(D_win[low].max()) + graph.e_max, min(float(c), float(s_win.min()))
         else:
             r, s_in = 0.0, float(c)
         h = c * D_s - (c - s_in) * min(D_s, 2.0 * r) - b

@@ -106,8 +106,8 @@ class GoalTerm:
         g_tab = SceneTables(tab.wg[-1:], tab.wo[-1:], tab.hp[-1:], tab.cg[-1:], tab.co[-1:], tab.blend[-1:],
                             tab.keypoints[-1:], goal, tab.reach)
         idx = perm[sel]
-        hc_goal, live_goal = compose_rows(g_tab, lat.half_points[idx], np.float32, ranges=sub_ranges, cutoff=FIELD_CUTOFF,
-                                          return_live=True)
+        hc_goal, live_goal = compose_rows(g_tab, lat.half_points[idx], np.float32, ranges=sub_ranges,
+                                          cutoff=FIELD_CUTOFF, return_live=True)
         self.saved = [(a, idx, a[idx].copy()) for a in (prep.h, *prep.g)]
         h, g = np.empty((len(sel), 3)), (np.empty(len(sel)), np.empty(len(sel)), np.empty(len(sel)))
         h_min = lattice_metric(np.ascontiguousarray(prep.hc[:, sel] + hc_goal), np.arange(len(sel)),

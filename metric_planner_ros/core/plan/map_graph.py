@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ..compile import njit
-from .heuristic import lattice_moves
+from .heuristic import gauge_forms
 from .map_collision import _piece_distance
 from .search import _pop_root, _push_or_decrease
 
@@ -395,7 +395,7 @@ class MapGraph:
         di = np.array([o[1] for o in offs], dtype=np.int64)
         self.step = di * self.mx + dj
         self.ex, self.ey = dj * self.hx, di * self.hy
-        self.moves = lattice_moves(lat.offsets, self.hx, self.hy)     # the heuristic's directions
+        self.gauge_forms = gauge_forms(lat.offsets, self.hx, self.hy)  # the heuristic's (p, q)
         lengths = np.hypot(self.ex, self.ey)
         self.e_max = float(lengths.max())                               # the longest edge (a jump)
         # the most of a path's length one node's G can carry: (|δ_in| + |δ_out|) / 2 as a path node, 4/6 of a jump
@@ -449,6 +449,6 @@ class MapGraph:
         s_out, s_in, r_in, b_off = (s, s, 0.0, 0.0) if bound is None else bound
         cost, expanded, chain = _astar(g[0], g[1], g[2], w, self.bits, self.mx, self.ex, self.ey, self.step, self.mid,
                                        self.hx, self.hy, int(source), int(target), float(s_out), float(s_in),
-                                       float(r_in), float(b_off), *self.moves, self.dist, self.key,
+                                       float(r_in), float(b_off), *self.gauge_forms, self.dist, self.key,
                                        self.pred, self.pos, self.heap, self.touched)
         return float(cost), int(expanded), chain

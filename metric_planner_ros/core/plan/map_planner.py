@@ -45,7 +45,7 @@ from .planner import _dedupe
 from .map_collision import polyline_clearance as grid_polyline_clearance
 from .map_costs import conformal, map_costs, rho_at
 from .map_field import MAP_FIELD_CUTOFF, field_for, lattice_field, obstacle_field
-from .heuristic import SQRT_LAMBDA_CANDIDATES, deficits, goal_bound
+from .heuristic import deficits, goal_bound
 from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearance
 from .result import PlanResult, failed
 from .smoother import smooth
@@ -86,7 +86,7 @@ class PreparedMap:
     h: np.ndarray | None = None       # bounded H (P, 3), lattice order
     g: tuple = ()
     lambda_min: float = 1.0
-    deficits: tuple | None = None     # (sqrt λ candidates, the field's deficits below each: ``heuristic.goal_bound``)
+    deficits: np.ndarray | None = None  # the field's deficits below each sqrt λ candidate (``heuristic.goal_bound``)
     timings: dict = field(default_factory=dict)
     crop: tuple = ()                  # cell rows [i0, i1) and columns [j0, j1) planned on (``_crop``)
     band: float = 0.0                 # the distance below which ``clear`` is exact (``map_graph.graph_band``)
@@ -192,7 +192,7 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
         prep.tile_box = (np.minimum.reduceat(pts, starts, axis=0), np.maximum.reduceat(pts, starts, axis=0))
         prep.hc, prep.live = obstacle_field(planner, prep, pts, ranges)
         prep.h, prep.g, prep.lambda_min = lattice_field(planner, lat, prep.hc, prep.live)
-        prep.deficits = (SQRT_LAMBDA_CANDIDATES, deficits(prep.g, prep.usable))   # the search's bound
+        prep.deficits = deficits(prep.g, prep.usable)   # the search's bound
         prep.timings["field"] = (time.perf_counter() - t2) * 1e3
     prep.timings["total"] = (time.perf_counter() - t0) * 1e3
     return prep
@@ -327,7 +327,9 @@ def _refined(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray, margin
         return None
     points = max(planner.refine_points, min(MAP_REFINE_POINTS, len(path)))
     s_lat, s_h, s_d, s_l = _smoother_field(prep, h, path, 2 * prep.lattice.max_edge)
-    for guard in (planner.guard_margin, planner.guard_margin + MAP_REFINE_RETRY * prep.map.resolution):
+    guards = (planner.guard_margin,) + ((planner.guard_margin + MAP_REFINE_RETRY * prep.map.resolution,)
+                                        if planner.guard else ())      # without the guard no margin is kept
+    for guard in guards:
         cand = smooth(s_lat, s_h, path, np.zeros((0, 3)), planner.refine_iters, 1, guard, points,
                       s_d if planner.guard else None, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
         if cand is None or not _inside(prep.map, cand):
@@ -335,8 +337,6 @@ def _refined(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray, margin
         c = _clearance(prep, cand)
         if c > margin:
             return cand, exact(cand), c
-        if not planner.guard:
-            return None
     return None
 
 
@@ -416,8 +416,8 @@ def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float)
         grid_path, expanded = None, 0
         if entry is not None:
             s_node, t_node = entry
-            bound = goal_bound(lat.half_points[s_node], lat.half_points[t_node], prep.graph.moves, prep.graph.e_max,
-                               prep.graph.e_node, math.sqrt(max(lam, 0.0)), prep.deficits, window)
+            bound = goal_bound(lat.half_points[s_node], lat.half_points[t_node], prep.graph, math.sqrt(max(lam, 0.0)),
+                               prep.deficits, window)
             _, expanded, chain = prep.graph.search(g, prep.weight, t_node, s_node, lam, bound)
             if len(chain):
                 grid_path = _dedupe(np.vstack([start, lat.half_points[chain], goal]))

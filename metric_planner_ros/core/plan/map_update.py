@@ -78,7 +78,7 @@ def update_map(planner, prep: PreparedMap, m: OccupancyMap) -> PreparedMap | Non
     if n_changed:
         prep.graph.relabel()
         if prep.deficits is not None:                # the search's bound counts the usable nodes' deficits
-            prep.deficits = (prep.deficits[0], deficits(prep.g, prep.usable, prep.deficits[0]))
+            prep.deficits = deficits(prep.g, prep.usable)
     if prep.lnrho is not None:
         _update_costs(planner, prep, m, changed)
     prep.map = m
