@@ -17,6 +17,16 @@ def run_in_thread(slot, ticket, job, **kw):
     return thread, out
 
 
+def running_goal(slot, key='a', **kw):
+    """Goal ``key`` admitted and its job running on the runner until ``release`` is set: (ticket, thread, out,
+    release)."""
+    release = threading.Event()
+    ticket = slot.admit(key)
+    thread, out = run_in_thread(slot, ticket, lambda tk: release.wait(5.0), **kw)
+    time.sleep(0.05)
+    return ticket, thread, out, release
+
+
 def test_a_ticket_ends_once_and_the_first_end_wins():
     t = Ticket('a')
     assert not t.ended and not t.wait(0)
@@ -66,10 +76,8 @@ def test_a_new_goal_preempts_the_running_one_at_once_and_waits_for_its_plan():
 def test_a_goal_preempted_before_its_turn_never_plans():
     runner = PlanRunner()
     slot = GoalSlot(runner)
-    release, ran = threading.Event(), []
-    blocker = slot.admit('a')
-    ta, _ = run_in_thread(slot, blocker, lambda t: release.wait(5.0))
-    time.sleep(0.05)
+    ran = []
+    blocker, ta, _, release = running_goal(slot)
     other = GoalSlot(runner)                           # another action sharing the runner
     b = other.admit('b')
     tb, outb = run_in_thread(other, b, lambda t: ran.append('b'))
@@ -89,10 +97,7 @@ def test_a_goal_preempted_before_its_turn_never_plans():
 def test_cancel_ends_an_open_goal_and_not_a_finished_one():
     runner = PlanRunner()
     slot = GoalSlot(runner)
-    release = threading.Event()
-    t = slot.admit('a')
-    thread, out = run_in_thread(slot, t, lambda tk: release.wait(5.0))
-    time.sleep(0.05)
+    _, thread, out, release = running_goal(slot)
     assert slot.cancel('a') and not slot.cancel('a')
     thread.join(5.0)
     assert out['t'].end == CANCELED
@@ -115,10 +120,7 @@ def test_a_failing_job_ends_its_ticket_failed_and_the_runner_goes_on():
 def test_closing_ends_the_waiting_goals_and_a_stopped_runner_takes_no_job():
     runner = PlanRunner()
     slot = GoalSlot(runner)
-    release = threading.Event()
-    t = slot.admit('a')
-    thread, out = run_in_thread(slot, t, lambda tk: release.wait(5.0))
-    time.sleep(0.05)
+    _, thread, out, release = running_goal(slot)
     assert slot.close('cleaned up') == 1
     thread.join(5.0)
     assert out['t'].end == CLOSED and out['t'].value == 'cleaned up'
@@ -134,10 +136,8 @@ def test_closing_ends_the_waiting_goals_and_a_stopped_runner_takes_no_job():
 def test_the_closed_test_ends_a_waiting_goal():
     runner = PlanRunner()
     slot = GoalSlot(runner)
-    release, closing = threading.Event(), threading.Event()
-    thread, out = run_in_thread(slot, slot.admit('a'), lambda tk: release.wait(5.0), closed=closing.is_set,
-                                poll=0.01)
-    time.sleep(0.05)
+    closing = threading.Event()
+    _, thread, out, release = running_goal(slot, closed=closing.is_set, poll=0.01)
     closing.set()
     thread.join(5.0)
     assert out['t'].end == CLOSED
