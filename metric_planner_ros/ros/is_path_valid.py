@@ -15,6 +15,7 @@ import numpy as np
 from nav2_msgs.srv import IsPathValid
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
+from metric_planner_ros.core.world.transforms import compose_points
 from metric_planner_ros.ros import nav2_conversions as nc
 from metric_planner_ros.ros.interfaces import SERVICE_QOS
 from metric_planner_ros.ros.path_validity import PathValidity
@@ -79,5 +80,4 @@ class IsPathValidService:
         applied to each; TransformError when the frames are not connected."""
         origin, yaw = self._session.tf.to_global(cfg['global_frame'], frame, np.zeros(2), 0.0,
                                                  self._ctx.now_ns() * 1e-9, cfg['transform_tolerance'])
-        c, s = np.cos(yaw), np.sin(yaw)
-        return points @ np.array([[c, s], [-s, c]]) + origin
+        return compose_points((float(origin[0]), float(origin[1]), yaw), points)

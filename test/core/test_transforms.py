@@ -10,7 +10,8 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from metric_planner_ros.core.world.transforms import (ChainPose, Transform2D, TransformBuffer, TransformError,
-                                                      compose, from_3d, invert, yaw_from_quaternion)
+                                                      compose, compose_points, from_3d, invert,
+                                                      yaw_from_quaternion)
 
 coord = st.floats(-50.0, 50.0, allow_nan=False)
 angle = st.floats(-10.0, 10.0, allow_nan=False)
@@ -40,6 +41,15 @@ def chain_buffer(values, names, stamp=100.0, static=False):
     for (x, y, yaw), parent, child in zip(values, names[:-1], names[1:]):
         assert buf.set(Transform2D(parent, child, stamp, x, y, yaw, static))
     return buf
+
+
+@settings(max_examples=100, deadline=None)
+@given(link_values, st.lists(st.tuples(coord, coord), min_size=1, max_size=6))
+def test_compose_points_places_each_point_as_the_homogeneous_matrix_does(pose, points):
+    got = compose_points(pose, points)
+    ref = (matrix(*pose) @ np.column_stack([np.array(points), np.ones(len(points))]).T).T[:, :2]
+    assert np.allclose(got, ref, rtol=0, atol=1e-9 * (1 + np.abs(ref).max()))
+    assert np.allclose(got[0], compose(pose, (*points[0], 0.0))[:2])
 
 
 @settings(max_examples=150, deadline=None)

@@ -42,8 +42,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Transform2D", "ChainPose", "TransformError", "TransformBuffer", "from_3d", "compose", "invert",
-           "yaw_from_quaternion", "MAX_FRAMES"]
+import numpy as np
+
+__all__ = ["Transform2D", "ChainPose", "TransformError", "TransformBuffer", "from_3d", "compose", "compose_points",
+           "invert", "yaw_from_quaternion", "MAX_FRAMES"]
 
 MAX_FRAMES = 10_000        # a buffer holds links for at most this many child frames (a flood of names is refused)
 KINDS = ("UNKNOWN_FRAME", "NOT_CONNECTED", "STALE", "LOOP", "NON_FINITE", "INVALID")
@@ -101,6 +103,14 @@ def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tup
     bx, by, bth = b
     c, s = math.cos(ath), math.sin(ath)
     return ax + c * bx - s * by, ay + s * bx + c * by, wrap(ath + bth)
+
+
+def compose_points(a: tuple[float, float, float], points) -> np.ndarray:
+    """Points (N, 2) given in the frame whose pose is a, in a's parent frame: ``compose`` for many positions."""
+    ax, ay, ath = a
+    c, s = math.cos(ath), math.sin(ath)
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    return p @ np.array([[c, s], [-s, c]]) + np.array([ax, ay])
 
 
 def invert(a: tuple[float, float, float]) -> tuple[float, float, float]:
