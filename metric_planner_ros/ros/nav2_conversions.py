@@ -80,8 +80,7 @@ def path_msg(path, frame: str, stamp, end_yaw: float | None = None):
     has ``end_yaw`` (the goal's orientation) when given."""
     msg = conv.path_to_msg(path, frame, stamp)
     if msg.poses and end_yaw is not None and math.isfinite(end_yaw):
-        q = msg.poses[-1].pose.orientation
-        q.x, q.y, q.z, q.w = 0.0, 0.0, math.sin(end_yaw / 2.0), math.cos(end_yaw / 2.0)
+        msg.poses[-1].pose.orientation = conv.yaw_to_quaternion(end_yaw)
     return msg
 
 
