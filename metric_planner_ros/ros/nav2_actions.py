@@ -212,8 +212,6 @@ class _Action:
         """A pose's ((x, y), yaw) in global_frame (transformed with tf when in another frame), or a TF_ERROR
         Outcome."""
         frame, global_frame = pose.frame, cfg['global_frame']
-        if not frame or frame == global_frame:
-            return pose.xy, pose.yaw
         try:
             return self._session.tf.to_global(global_frame, frame, pose.xy, pose.yaw, self._ctx.now_ns() * 1e-9,
                                               cfg['transform_tolerance'])

@@ -58,8 +58,9 @@ class RobotPose:
     def to_global(self, global_frame: str, frame: str, xy, yaw: float, now_s: float,
                   tolerance: float) -> tuple[np.ndarray, float]:
         """A pose given in ``frame`` as a pose in ``global_frame`` (the frames' latest transform, within
-        ``tolerance``); TransformError when they are not connected."""
-        if frame == global_frame:
+        ``tolerance``; an empty ``frame`` is ``global_frame``, as in Nav2); TransformError when they are not
+        connected."""
+        if not frame or frame == global_frame:
             return np.asarray(xy, dtype=float), float(yaw)
         with self._lock:
             p = self._buffer.lookup(global_frame, frame, now_s, tolerance)

@@ -70,3 +70,14 @@ def test_static_links_never_go_stale():
     cfg = {'global_frame': 'map', 'robot_base_frame': 'base_link', 'transform_tolerance': 0.1}
     xy, yaw = session.tf.robot(cfg, 100_050_000_000)
     assert math.hypot(xy[0] - 2.0, xy[1] - 2.0) < 1e-9 and abs(yaw - math.pi / 2) < 1e-9
+
+
+def test_to_global_moves_a_pose_from_its_frame_and_takes_an_empty_frame_as_global():
+    from metric_planner_ros.core.world.transforms import Transform2D
+    tf = RobotPose()
+    assert tf.apply([Transform2D('map', 'odom', 0.0, 2.0, 1.0, math.pi / 2, True)]) == []
+    xy, yaw = tf.to_global('map', 'odom', [1.0, 0.0], 0.25, 5.0, 0.1)
+    assert math.hypot(xy[0] - 2.0, xy[1] - 2.0) < 1e-9 and abs(yaw - (math.pi / 2 + 0.25)) < 1e-9
+    for frame in ('', 'map'):                           # Nav2: an empty frame_id is the global frame
+        xy, yaw = tf.to_global('map', frame, [3.0, -1.0], 0.5, 5.0, 0.1)
+        assert list(xy) == [3.0, -1.0] and yaw == 0.5
