@@ -29,8 +29,10 @@ import numpy as np
 from ..compile import njit
 from .heuristic import gauge_forms
 from .map_collision import _piece_distance
-from .search import _pop_root, _push_or_decrease
+from .route import BlockRoutes
+from .search import _pop_root, _push_or_decrease, low_bit_index
 
+_ALL_BLOCKS = np.zeros(0, dtype=np.bool_)
 EXACT = 1.0 + 1e-9          # a distance must exceed r by this factor (the verification then sees clearance > 0)
 
 
@@ -277,13 +279,10 @@ def _components(bits, mx, my, step):
     return label
 
 
-_DEBRUIJN = np.array([0, 1, 28, 2, 29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4, 8, 31, 27, 13, 23, 21, 19, 16, 7, 26, 12,
-                      18, 6, 11, 5, 10, 9], dtype=np.int64)      # bit index of a power of two below 2^32
-
 
 @njit
-def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target, s_out, s_in, r_in, b_off, gp, gq,
-           dist, key, pred, pos, heap, touched):
+def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, oj, oi, mid, hx, hy, source, target, s_out, s_in, r_in, b_off,
+           gp, gq, allowed, rshift, rnbx, dist, key, pred, pos, heap, touched):
     """A* from ``source`` to ``target`` on the graph ``bits`` (offset k: node step ``step[k]``, vector (ex, ey)[k]);
     returns (cost, expanded nodes, chain target -> source). A fine edge costs (w f)(u) / 2 + (w f)(v) / 2, a jump
     (whose midpoint is the node u + mid[k]) Simpson's (w f)(u) / 6 + 4 (w f)(m) / 6 + (w f)(v) / 6, with
@@ -296,6 +295,7 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target
     The arrays are reset before return."""
     tx, ty = (target % mx) * hx, (target // mx) * hy
     tie = 1.0 + 1e-9
+    restrict = allowed.shape[0] > 0
     p0, p1, p2, p3, q0, q1, q2, q3 = gp[0], gp[1], gp[2], gp[3], gq[0], gq[1], gq[2], gq[3]
     n_touched = 1
     touched[0] = source
@@ -318,13 +318,18 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target
         expanded += 1
         b = np.uint64(bits[u])
         du = dist[u]
+        ua = u // mx
+        ub = u - ua * mx
         au, bu, cu, wu = gxx[u], gxy[u], gyy[u], w[u]
         while b:
             low = b & (~b + np.uint64(1))            # the lowest set bit, and its index by a de Bruijn table
-            k = _DEBRUIJN[np.uint64(((low * np.uint64(0x077CB531)) & np.uint64(0xFFFFFFFF)) >> np.uint64(27))]
+            k = low_bit_index(low)
             b ^= low
             v = u + step[k]
             if pos[v] == -2:
+                continue
+            va, vb = ua + oi[k], ub + oj[k]
+            if restrict and not allowed[(va >> rshift) * rnbx + (vb >> rshift)]:
                 continue
             dx, dy = ex[k], ey[k]
             fu = wu * math.sqrt(au * dx * dx + 2.0 * bu * dx * dy + cu * dy * dy)
@@ -342,7 +347,7 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, mid, hx, hy, source, target
                     n_touched += 1
                 dist[v] = nd
                 pred[v] = u
-                ax, ay = abs((v % mx) * hx - tx), abs((v // mx) * hy - ty)     # lattice_gauge, unrolled
+                ax, ay = abs(vb * hx - tx), abs(va * hy - ty)     # lattice_gauge, unrolled
                 D = max(max(p0 * ax + q0 * ay, p1 * ax + q1 * ay), max(p2 * ax + q2 * ay, p3 * ax + q3 * ay))
                 hv = s_out * D - (s_out - s_in) * min(D, 2.0 * r_in) - b_off
                 kv = nd + tie * max(hv, 0.0)
@@ -394,6 +399,7 @@ class MapGraph:
         dj = np.array([o[0] for o in offs], dtype=np.int64)
         di = np.array([o[1] for o in offs], dtype=np.int64)
         self.step = di * self.mx + dj
+        self.oj, self.oi = dj, di
         self.ex, self.ey = dj * self.hx, di * self.hy
         self.gauge_forms = gauge_forms(lat.offsets, self.hx, self.hy)  # the heuristic's (p, q)
         lengths = np.hypot(self.ex, self.ey)
@@ -410,7 +416,8 @@ class MapGraph:
         n = self.mx * self.my
         self.fine = np.zeros(n, dtype=np.uint32)
         self.bits = np.zeros(n, dtype=np.uint32) if multiresolution else self.fine
-        self.update(clear, (0, self.my, 0, self.mx))
+        self._edges(clear, (0, self.my, 0, self.mx))
+        self.routes = BlockRoutes(self.bits, self.mx, self.my, self.offsets, self.hx, self.hy)
         self.components = _components(self.bits, self.mx, self.my, self.step)
         self.dist, self.key = np.full(n, np.inf), np.full(n, np.inf)
         self.pred, self.pos = np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32)
@@ -419,7 +426,13 @@ class MapGraph:
     def update(self, clear: np.ndarray, window) -> None:
         """Recompute the edges of the nodes in ``window`` (rows a0..a1-1, columns b0..b1-1) from ``clear``: the fine
         edges of the window grown by 2 nodes (an edge's far end) and the search's edges of it grown by 6 (a jump's
-        far end and its interface); the components are the caller's to relabel (``relabel``)."""
+        far end and its interface), and the block routes there; the components are the caller's to relabel
+        (``relabel``)."""
+        a0, a1, b0, b1 = window
+        self._edges(clear, window)
+        self.routes.update((max(a0 - 6, 0), min(a1 + 6, self.my), max(b0 - 6, 0), min(b1 + 6, self.mx)))
+
+    def _edges(self, clear: np.ndarray, window) -> None:
         lat, (a0, a1, b0, b1) = self._lat, window
         c = clear if self._guard else np.full(len(clear), np.inf)
         xmin, _, ymin, _ = lat.bounds
@@ -432,6 +445,10 @@ class MapGraph:
             _multiresolution(self.fine, c, self.far, self.mx, self.my, lat.dj, lat.di, len(lat.offsets), self.bits,
                              max(f0 - 4, 0), min(f1 + 4, self.my), max(g0 - 4, 0), min(g1 + 4, self.mx))
 
+    def set_weights(self, w: np.ndarray, window=None) -> None:
+        """The conformal factors (per node) the block routes weigh their moves by (``BlockRoutes.set_weights``)."""
+        self.routes.set_weights(w, window)
+
     def set_grid(self, grid) -> None:
         """The blocked cells the exact edge tests read from now on (a map update)."""
         self._grid = grid
@@ -440,15 +457,25 @@ class MapGraph:
         """Label the connected components again (after ``update``)."""
         self.components = _components(self.bits, self.mx, self.my, self.step)
 
-    def search(self, g: tuple, w: np.ndarray, source: int, target: int, lambda_min: float, bound=None):
+    def search(self, g: tuple, w: np.ndarray, source: int, target: int, lambda_min: float, bound=None,
+               corridor: tuple | None = None):
         """(cost, expanded, nodes target -> source) of A* under G = ``g`` (three arrays in lattice order) and the
         conformal factors ``w`` (>= 1); nodes empty when the two are not connected. ``bound`` = (s_out, s_in, r, B)
-        of ``heuristic.goal_bound``; by default the global sqrt(``lambda_min``) times the gauge. Not for concurrent
-        calls."""
+        of ``heuristic.goal_bound``; by default the global sqrt(``lambda_min``) times the gauge. ``corridor`` =
+        (eps, slack): first within the block corridor of ``plan.route`` (``BlockRoutes.corridor``), then, if that
+        finds no path, on the whole graph; ``expanded`` counts both. Not for concurrent calls."""
         s = math.sqrt(max(lambda_min, 0.0))
         s_out, s_in, r_in, b_off = (s, s, 0.0, 0.0) if bound is None else bound
-        cost, expanded, chain = _astar(g[0], g[1], g[2], w, self.bits, self.mx, self.ex, self.ey, self.step, self.mid,
-                                       self.hx, self.hy, int(source), int(target), float(s_out), float(s_in),
-                                       float(r_in), float(b_off), *self.gauge_forms, self.dist, self.key,
-                                       self.pred, self.pos, self.heap, self.touched)
-        return float(cost), int(expanded), chain
+        allowed = None if corridor is None else self.routes.corridor(source, target, *corridor)
+        masks = [_ALL_BLOCKS] if allowed is None else [allowed, _ALL_BLOCKS]
+        total = 0
+        for allowed in masks:
+            cost, expanded, chain = _astar(g[0], g[1], g[2], w, self.bits, self.mx, self.ex, self.ey, self.step,
+                                           self.oj, self.oi, self.mid, self.hx, self.hy, int(source), int(target), float(s_out),
+                                           float(s_in), float(r_in), float(b_off), *self.gauge_forms, allowed,
+                                           self.routes.shift, self.routes.nbx, self.dist, self.key, self.pred, self.pos,
+                                           self.heap, self.touched)
+            total += int(expanded)
+            if len(chain):
+                break
+        return float(cost), total, chain

@@ -129,6 +129,16 @@ def _push_or_decrease(heap, pos, dist, v, nd, size):
     return size
 
 
+_DEBRUIJN = np.array([0, 1, 28, 2, 29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4, 8, 31, 27, 13, 23, 21, 19, 16, 7, 26, 12,
+                      18, 6, 11, 5, 10, 9], dtype=np.int64)      # bit index of a power of two below 2^32
+
+
+@njit_inline
+def low_bit_index(low):
+    """The index of ``low``, a power of two below 2^32 (uint64), by a de Bruijn multiply."""
+    return _DEBRUIJN[np.uint64(((low * np.uint64(0x077CB531)) & np.uint64(0xFFFFFFFF)) >> np.uint64(27))]
+
+
 @njit_inline
 def _move(heap, pos, src, dst):
     """heap[dst] = heap[src] (its position updated); returns src, the slot now free."""
