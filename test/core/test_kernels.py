@@ -194,6 +194,19 @@ def test_cutoff_stays_within_its_stated_bound(cutoff):
     assert np.max(np.abs(cut - exact)) <= 18 * tab.K * cutoff
 
 
+@pytest.mark.parametrize("mx, my, tile", [(1, 1, 16), (5, 3, 16), (17, 33, 16), (100, 37, 16), (64, 64, 16),
+                                           (129, 257, 8), (31, 2, 4)])
+def test_lattice_tiles_are_the_lattices_rectangles_row_by_row(mx, my, tile):
+    # the tiles written out with slices: about ``tile`` a side (equal parts, the last ones shorter), row by row
+    sides = [-(-m // -(-m // tile)) for m in (mx, my)]
+    idx = np.arange(mx * my).reshape(my, mx)
+    want = [idx[i:i + sides[1], j:j + sides[0]].ravel() for i in range(0, my, sides[1]) for j in range(0, mx, sides[0])]
+    perm, ranges = lattice_tiles(mx, my, tile)
+    assert np.array_equal(perm, np.concatenate(want))
+    assert [b - a for a, b in ranges] == [len(t) for t in want] and ranges[0][0] == 0
+    assert all(a == b for (_, a), (b, _) in zip(ranges, ranges[1:]))
+
+
 def test_composer_is_a_sum_over_keypoints():
     # every keypoint contributes an independent term: H(K1 + K2) = H(K1) + H(K2) (Eq. superposition)
     model = random_network(5)

@@ -14,6 +14,7 @@ import torch
 
 from metric_planner_ros.core import MetricPlanner
 from metric_planner_ros.core.cli import load_queries
+from metric_planner_ros.core.metric.field import TILE
 from metric_planner_ros.core.metric.model import MetricNet, ModelConfig
 from metric_planner_ros.core.research import maps
 from metric_planner_ros.core.world.occupancy import OccupancyMap, load_map
@@ -149,6 +150,20 @@ def test_a_prepared_map_answers_a_goal_as_a_fresh_preparation_does():
     fresh = planner.prepare_map(m, robot_radius=0.1)
     for a, b in zip((prep.h, *prep.g), (fresh.h, *fresh.g)):     # the goal's term restored exactly
         assert np.array_equal(a, b)
+
+
+def test_the_tiles_boxes_bound_their_points():
+    # the goal term's tiles are found by their boxes (GoalTerm): each is its points' least and largest x and y
+    planner = invariant_planner()
+    m = maps.generate("blobs", 5, width=210, height=130, resolution=0.05)
+    prep = planner.prepare_map(m, robot_radius=0.1)
+    perm, _ = prep.lattice.tile_order(True, TILE)
+    starts, ends = prep.tile_ranges
+    pts = prep.lattice.half_points[perm]
+    lo, hi = prep.tile_box
+    assert len(starts) > 50
+    assert np.array_equal(lo, np.minimum.reduceat(pts, starts, axis=0))
+    assert np.array_equal(hi, np.maximum.reduceat(pts, starts, axis=0))
 
 
 def test_extra_discs_are_obstacles_on_top_of_the_map(planner):

@@ -364,19 +364,31 @@ def compose_rows(tab: SceneTables, points, dtype=np.float64, ranges=None, cutoff
     return (out, live) if return_live else out
 
 
+@njit
+def _tile_order(mx, my, sx, sy):
+    perm = np.empty(mx * my, dtype=np.int64)
+    ends = np.empty(-(-mx // sx) * -(-my // sy), dtype=np.int64)
+    a = 0
+    t = 0
+    for i0 in range(0, my, sy):
+        for j0 in range(0, mx, sx):
+            for i in range(i0, min(i0 + sy, my)):
+                for j in range(j0, min(j0 + sx, mx)):
+                    perm[a] = i * mx + j
+                    a += 1
+            ends[t] = a
+            t += 1
+    return perm, ends
+
+
 def lattice_tiles(mx: int, my: int, tile: int = 16):
     """Square tiles of a row-major lattice of my rows and mx columns: (permutation to tile order,
-    [(start, end)] per tile)."""
+    [(start, end)] per tile). Tiles run row by row, each of about ``tile`` a side (the sides that split the
+    lattice into equal parts, the last ones shorter), their points row by row."""
     sides = []
     for m in (mx, my):
         nt = -(-m // tile)
         sides.append(-(-m // nt))
-    idx = np.arange(mx * my).reshape(my, mx)
-    perm, ranges, a = [], [], 0
-    for i in range(0, my, sides[1]):
-        for j in range(0, mx, sides[0]):
-            t = idx[i:i + sides[1], j:j + sides[0]].ravel()
-            perm.append(t)
-            ranges.append((a, a + len(t)))
-            a += len(t)
-    return np.concatenate(perm), ranges
+    perm, ends = _tile_order(int(mx), int(my), int(sides[0]), int(sides[1]))
+    starts = np.concatenate([[0], ends[:-1]])
+    return perm, list(zip(starts.tolist(), ends.tolist()))

@@ -25,7 +25,7 @@ if TYPE_CHECKING:                     # the prepared map is map_planner's, which
 MAP_FIELD_CUTOFF = 1e-5      # the Composer's per-term cut-off on the map lattice (H moves by <= 18x it per keypoint)
 
 
-def obstacle_field(planner, prep: PreparedMap, pts: np.ndarray, ranges):
+def obstacle_field(planner, prep: PreparedMap):
     """Unbounded obstacle H rows (3, P) in tile order and the live tiles.
 
     The network is evaluated at the field lattice's nodes (every second cell centre along each axis) and the

@@ -192,11 +192,12 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
         K = tab.K - 1
         prep.obstacles = SceneTables(tab.wg[:K], tab.wo[:K], tab.hp[:K], tab.cg[:K], tab.co[:K], tab.blend[:K],
                                      tab.keypoints[:K], tab.goal)
-        _, ranges, pts = lat.tiles(True, TILE)
+        perm, ranges = lat.tile_order(True, TILE)
         starts, ends = (np.array(v, dtype=np.int64) for v in zip(*ranges))
         prep.tile_ranges = (starts, ends)
-        prep.tile_box = (np.minimum.reduceat(pts, starts, axis=0), np.maximum.reduceat(pts, starts, axis=0))
-        prep.hc, prep.live = obstacle_field(planner, prep, pts, ranges)
+        # a tile is a rectangle of the lattice, a product of increasing axes: its first and last points are its box
+        prep.tile_box = (lat.half_points[perm[starts]], lat.half_points[perm[ends - 1]])
+        prep.hc, prep.live = obstacle_field(planner, prep)
         prep.h, prep.g, prep.lambda_min = lattice_field(planner, lat, prep.hc, prep.live)
         prep.deficits = deficits(prep.g, prep.usable)   # the search's bound
         prep.timings["field"] = (time.perf_counter() - t2) * 1e3
