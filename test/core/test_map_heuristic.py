@@ -10,8 +10,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from metric_planner_ros.core import MetricPlanner
-from metric_planner_ros.core.plan.heuristic import deficits, gauge_forms, goal_bound, lattice_gauge, \
-    sqrt_lambda_mins
+from metric_planner_ros.core.plan.heuristic import SQRT_LAMBDA_CANDIDATES, deficits, gauge_forms, goal_bound, \
+    lattice_gauge, sqrt_lambda_mins
 from metric_planner_ros.core.plan.lattice import OFFSETS_8, OFFSETS_16
 from metric_planner_ros.core.plan.map_field import field_for
 from metric_planner_ros.core.research import maps
@@ -64,6 +64,42 @@ def test_deficits_sum_each_candidates_shortfall_over_the_usable_nodes():
     s = np.sqrt(np.linalg.eigvalsh(G)[:, 0])[usable]
     ref = np.array([np.maximum(c - s, 0.0).sum() for c in cands])
     assert np.allclose(deficits(g, usable, cands), ref, rtol=1e-12, atol=1e-12)
+
+
+def _goal_bound_scan(start, goal, graph, s_min, deficit_sums, window):
+    """goal_bound's choice written as a scan over the candidates (the reference)."""
+    forms = graph.gauge_forms
+    D_s = float(lattice_gauge(start[0] - goal[0], start[1] - goal[1], *forms))
+    pts, s_win = window
+    D_win = lattice_gauge(pts[:, 0] - goal[0], pts[:, 1] - goal[1], *forms)
+    h_best, best = s_min * D_s, (s_min, s_min, 0.0, 0.0)
+    for c, b in zip(SQRT_LAMBDA_CANDIDATES, graph.e_node * np.asarray(deficit_sums)):
+        low = s_win < c
+        r, s_in = (float(D_win[low].max()) + graph.e_max, min(float(c), float(s_win.min()))) if low.any() else \
+            (0.0, float(c))
+        h = c * D_s - (c - s_in) * min(D_s, 2.0 * r) - b
+        if h > h_best:
+            h_best, best = h, (float(c), s_in, r, float(b))
+    return best
+
+
+def test_goal_bound_picks_the_candidate_a_scan_picks():
+    pl = MetricPlanner.load(cost_weight=0.0)
+    prep = pl.prepare_map(maps.generate("blobs", 4, width=160, height=120, resolution=0.05), robot_radius=0.2)
+    rng = np.random.default_rng(5)
+    chosen = set()
+    for trial in range(300):
+        n = int(rng.integers(0, 40))
+        goal = rng.uniform(0, 6, 2)
+        pts = goal + rng.normal(0, 0.4, (n, 2))
+        s_win = rng.choice([0.9, 0.96, 0.985, 0.9975, 0.9999, 1.0], n) * rng.uniform(0.99, 1.0, n)
+        sums = np.sort(rng.uniform(0, 0.02, len(SQRT_LAMBDA_CANDIDATES))) * rng.integers(0, 2)
+        start = goal + rng.normal(0, 3.0, 2)
+        s_min = float(rng.uniform(0.85, 1.0))
+        got = goal_bound(start, goal, prep.graph, s_min, sums, (pts, s_win))
+        assert got == _goal_bound_scan(start, goal, prep.graph, s_min, sums, (pts, s_win)), trial
+        chosen.add(got[0])
+    assert len(chosen) >= 4                  # several candidates won, the global one among them
 
 
 def _dijkstra_cost(prep, g, s_node, t_node):

@@ -120,14 +120,19 @@ def goal_bound(start, goal, graph, s_min: float, deficit_sums=None, window=None)
         return best
     pts, s_win = window if window is not None else (np.zeros((0, 2)), np.zeros(0))
     D_win = lattice_gauge(pts[:, 0] - goal[0], pts[:, 1] - goal[1], *forms)
-    h_best = s_min * D_s
-    for c, b in zip(SQRT_LAMBDA_CANDIDATES, graph.e_node * np.asarray(deficit_sums)):
-        low = s_win < c
-        if low.any():
-            r, s_in = float(D_win[low].max()) + graph.e_max, min(float(c), float(s_win.min()))
-        else:
-            r, s_in = 0.0, float(c)
-        h = c * D_s - (c - s_in) * min(D_s, 2.0 * r) - b
-        if h > h_best:
-            h_best, best = h, (float(c), s_in, r, float(b))
+    c = SQRT_LAMBDA_CANDIDATES
+    b = graph.e_node * np.asarray(deficit_sums, float)
+    if len(s_win):                   # per candidate: the window's nodes below it are the first `below` by s
+        order = np.argsort(s_win)
+        below = np.searchsorted(s_win[order], c, side="left")
+        reach = np.maximum.accumulate(D_win[order])
+        low = below > 0
+        r = np.where(low, reach[np.maximum(below - 1, 0)] + graph.e_max, 0.0)
+        s_in = np.where(low, np.minimum(c, s_win[order[0]]), c)
+    else:
+        r, s_in = np.zeros(len(c)), c
+    h = c * D_s - (c - s_in) * np.minimum(D_s, 2.0 * r) - b
+    k = int(np.argmax(h))                # the first of the largest: a scan that keeps only a strict gain
+    if h[k] > s_min * D_s:
+        best = (float(c[k]), float(s_in[k]), float(r[k]), float(b[k]))
     return best
