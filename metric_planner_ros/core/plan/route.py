@@ -18,6 +18,7 @@ diagonals; the slack pays for that. test/core/test_map_route.py checks the costs
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -38,9 +39,11 @@ _MOVES = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), 
                    (2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1)], dtype=np.int64)
 
 
-def _crossings(offsets, B: int) -> tuple[np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=8)
+def _crossings(offsets: tuple, B: int) -> tuple[np.ndarray, np.ndarray]:
     """Per position (row, column) inside a block: the mask of the offsets (dj, di) whose far end lies in another
-    block, and per (position, offset) that block's direction bit (``_DIRS``)."""
+    block, and per (position, offset) that block's direction bit (``_DIRS``); cached (a few per process, read
+    only)."""
     mask = np.zeros(B * B, dtype=np.uint32)
     dirs = np.zeros((B * B, len(offsets)), dtype=np.uint8)
     for la in range(B):
@@ -201,7 +204,7 @@ class BlockRoutes:
         self.wx, self.wy = self.B * hx, self.B * hy
         self.diag = math.hypot(self.wx, self.wy)
         self._bits = bits
-        self._cross, self._cdir = _crossings(offsets, self.B)
+        self._cross, self._cdir = _crossings(tuple((int(dj), int(di)) for dj, di in offsets), self.B)
         self._forms = gauge_forms(_BLOCK_MOVES, self.wx, self.wy)     # the block moves' free-space distance
         n = self.nbx * self.nby
         self.rbits = np.zeros(n, dtype=np.uint8)
