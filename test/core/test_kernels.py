@@ -526,6 +526,8 @@ def test_spatial_bins_change_nothing(which, monkeypatch):
                                                      tab.goal, tab.reach), pts[perm], np.float32, ranges=ranges,
                          cutoff=1e-9)
     assert np.array_equal(binned, every)
+    wide = tab._bins[math.log(1e-9)][-1]          # keypoints whose support is wider than a bin: tested per block
+    assert 0 < len(wide) < 0.1 * tab.K
     if which == "shipped model" and model.cfg.goal == "local":   # a trained local model's supports are compact:
         assert np.mean(np.diff(ptr)) < 0.2 * tab.K                # blocks visit few keypoints
 
@@ -537,6 +539,6 @@ def test_bins_stay_small_for_far_apart_keypoints_with_tiny_supports():
     tab = CompiledRouter(model)(obs, np.array([0.0, 0.0]))
     pts = rng.uniform(-5000, 5000, (512, 2))
     ptr, idx = tab.candidates(np.array([0, 256]), np.array([256, 512]), pts[:, 0], pts[:, 1], math.log(1e-9))
-    r2, _, _, cell, x0, y0, nbx, nby, bin_ptr, _ = tab._bins[math.log(1e-9)]
+    r2, _, _, cell, x0, y0, nbx, nby, bin_ptr, _, _ = tab._bins[math.log(1e-9)]
     assert nbx * nby <= 4 * tab.K + 2 * (nbx + nby)        # the bins are bounded by the keypoint count
     assert len(ptr) == 3

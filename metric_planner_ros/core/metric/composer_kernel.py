@@ -172,11 +172,13 @@ def _compose(px, py, starts, ends, kx, ky, gx0, gy0, wg, wo, hp, cg, co, blend, 
 
 
 @njit
-def _candidates(starts, ends, px, py, kx, ky, r2, goal_idx, g2, gx0, gy0, cell, x0, y0, nbx, nby, bin_ptr, bin_idx):
+def _candidates(starts, ends, px, py, kx, ky, r2, goal_idx, g2, gx0, gy0, cell, x0, y0, nbx, nby, bin_ptr, bin_idx,
+                wide_idx):
     """Per block, the keypoints whose support can reach it, ascending, as CSR (cand_ptr, cand_idx): those whose
     keypoint-centred support (squared radius r2[k] round (kx, ky)) meets the block's bounding box, found in the
-    uniform bins of side ``cell`` >= every support radius, and those of ``goal_idx`` whose goal-centred support
-    (g2, round the goal) meets it."""
+    uniform bins of side ``cell`` (the binned keypoints' support radii are <= cell) or, for the few of
+    ``wide_idx`` with a wider support, tested on every block, and those of ``goal_idx`` whose goal-centred
+    support (g2, round the goal) meets it."""
     K = kx.shape[0]
     nb = starts.shape[0]
     ptr = np.zeros(nb + 1, dtype=np.int64)
@@ -206,6 +208,14 @@ def _candidates(starts, ends, px, py, kx, ky, r2, goal_idx, g2, gx0, gy0, cell, 
                         stamp[k] = b
                         buf[c] = k
                         c += 1
+        for i in range(wide_idx.shape[0]):
+            k = wide_idx[i]
+            dx = max(max(xlo - kx[k], kx[k] - xhi), 0.0)
+            dy = max(max(ylo - ky[k], ky[k] - yhi), 0.0)
+            if dx * dx + dy * dy < r2[k] and stamp[k] != b:
+                stamp[k] = b
+                buf[c] = k
+                c += 1
         dgx = max(max(xlo - gx0, gx0 - xhi), 0.0)
         dgy = max(max(ylo - gy0, gy0 - yhi), 0.0)
         dg = dgx * dgx + dgy * dgy
@@ -233,7 +243,10 @@ def _support2(w, c, hp, cutoff_log):
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         a = np.log(np.abs(w)) - cutoff_log                         # > 0: the term can be live somewhere
         r2 = np.where(a > 0, np.exp((np.log(np.where(a > 0, a, 1.0)) - c) / hp), 0.0)
-    return np.max(r2, axis=1) * (1.0 + 1e-4) + 1e-9 if r2.size else np.zeros(len(w))
+    if not r2.size:
+        return np.zeros(len(w))
+    m = np.max(r2, axis=1)
+    return np.where(m > 0, m * (1.0 + 1e-4) + 1e-9, 0.0)     # 0: no term of the row is ever live
 
 
 class SceneTables:
@@ -302,19 +315,25 @@ class SceneTables:
             kx, ky = self.keypoints[:, 0], self.keypoints[:, 1]
             x0, y0 = float(kx.min()), float(ky.min())
             extent = max(float(kx.max() - x0), float(ky.max() - y0), 1e-9)
-            # a bin holds a support radius (the candidates look one bin around), and there are <= ~4 K bins
-            cell = max(float(np.sqrt(r2.max())), extent / (2.0 * math.sqrt(self.K)), 1e-9)
+            # a bin holds a support radius (the candidates look one bin around) of all but the widest 1 % (a few
+            # large discs would make every bin hold thousands); there are <= ~4 K bins
+            live = r2 > 0
+            typical = float(np.percentile(r2[live], 99)) if live.any() else 0.0
+            cell = max(math.sqrt(typical), extent / (2.0 * math.sqrt(self.K)), 1e-9)
+            wide = r2 > cell * cell
             nbx = int((kx.max() - x0) // cell) + 1
             nby = int((ky.max() - y0) // cell) + 1
-            bins = ((ky - y0) // cell).astype(np.int64) * nbx + ((kx - x0) // cell).astype(np.int64)
+            binned = np.flatnonzero(live & ~wide)                      # a keypoint with no live term: nowhere
+            bins = ((ky[binned] - y0) // cell).astype(np.int64) * nbx + ((kx[binned] - x0) // cell).astype(np.int64)
             order = np.argsort(bins, kind="stable")
             bin_ptr = np.searchsorted(bins[order], np.arange(nbx * nby + 1)).astype(np.int64)
-            self._bins[key] = (r2, goal_idx, g2[goal_idx], cell, x0, y0, nbx, nby, bin_ptr, order.astype(np.int64))
-        r2, goal_idx, g2, cell, x0, y0, nbx, nby, bin_ptr, bin_idx = self._bins[key]
+            self._bins[key] = (r2, goal_idx, g2[goal_idx], cell, x0, y0, nbx, nby, bin_ptr,
+                               binned[order].astype(np.int64), np.flatnonzero(wide).astype(np.int64))
+        r2, goal_idx, g2, cell, x0, y0, nbx, nby, bin_ptr, bin_idx, wide_idx = self._bins[key]
         kx, ky = (np.ascontiguousarray(self.keypoints[:, i], dtype=np.float64) for i in (0, 1))
         return _candidates(starts, ends, np.asarray(px, np.float64), np.asarray(py, np.float64), kx, ky, r2,
                            goal_idx, g2, float(self.goal[0]), float(self.goal[1]), cell, x0, y0, nbx, nby,
-                           bin_ptr, bin_idx)
+                           bin_ptr, bin_idx, wide_idx)
 
     def arrays(self, dtype):
         """The flat arrays ``_compose`` reads, in ``dtype`` (cached). The goal keypoint's two kernels have
