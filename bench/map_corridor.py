@@ -3,44 +3,70 @@
     python -m bench.map_corridor [--settings 0.02:2,0.1:3] [--cost-weight 0] [--seeds 100,101,102] [--queries 25]
 
 Per map kind (rooms, corridors, doorways, warehouse, blobs), seed and resolution (0.05 and 0.025 m; seed s: a
-(300 + 150 (s mod 3)) × 0.8 of it cell map of ``research.maps.generate``, robot radius 0.2 m): random pairs of
-connected graph nodes, each searched on the whole graph and with each corridor setting (eps:slack of
-``MapGraph.search``), on the prepared (goal-free) field. Prints per setting the fraction of queries whose cost equals
-the whole graph's, the largest cost ratio and the worst queries. docs/DESIGN.md "The corridor" quotes its output.
+(300 + 150 (s mod 3)) × 0.8 of it cell map of ``research.maps.generate``), and Nav2's sandbox map
+(``config/maps/tb3_sandbox.yaml``, cramped: inflation costs nearly everywhere), robot radius 0.2 m: random pairs of
+connected graph nodes, each searched as ``plan_map`` searches (from the goal, on the field with the goal's windowed
+term and with ``heuristic.goal_bound``) on the whole graph and with each corridor setting (eps:slack of
+``MapGraph.search``). Prints per setting the fraction of queries whose cost equals the whole graph's, the largest
+cost ratio, the worst queries and the median of the expanded nodes. docs/DESIGN.md "The corridor" quotes its output.
 """
 from __future__ import annotations
 
 import argparse
+import math
+from pathlib import Path
 
 import numpy as np
 
-KINDS = ("rooms", "corridors", "doorways", "warehouse", "blobs")
+KINDS = ("rooms", "corridors", "doorways", "warehouse", "blobs", "tb3_sandbox")
+SANDBOX = Path(__file__).resolve().parents[1] / "config" / "maps" / "tb3_sandbox.yaml"
 
 
-def run(settings, cost_weight: float, seeds, queries: int, kinds=KINDS, resolutions=(0.05, 0.025)) -> dict:
-    from metric_planner_ros.core import MetricPlanner
+def _maps(kinds, seeds, resolutions):
     from metric_planner_ros.core.research import maps
-    planner = MetricPlanner.load(cost_weight=cost_weight)
-    out = {s: [] for s in settings}
+    from metric_planner_ros.core.world.occupancy import load_map
     for kind in kinds:
+        if kind == "tb3_sandbox":
+            for seed in seeds:                      # one map; the seeds draw other queries
+                yield kind, seed, 0.05, load_map(SANDBOX)
+            continue
         for seed in seeds:
             for res in resolutions:
                 w = 300 + 150 * (seed % 3)
-                prep = planner.prepare_map(maps.generate(kind, seed, width=w, height=int(w * 0.8), resolution=res),
-                                           robot_radius=0.2)
-                gr = prep.graph
-                rng = np.random.default_rng(seed)
-                nodes = np.flatnonzero(gr.bits != 0)
-                n = 0
-                while n < queries:
-                    a, b = (int(x) for x in rng.choice(nodes, 2))
-                    if a == b or gr.components[a] != gr.components[b]:
-                        continue
-                    n += 1
-                    ref = gr.search(prep.g, prep.weight, a, b, prep.lambda_min)[0]
-                    for s in settings:
-                        cost = gr.search(prep.g, prep.weight, a, b, prep.lambda_min, None, s)[0]
-                        out[s].append((cost / ref, kind, seed, res))
+                yield kind, seed, res, maps.generate(kind, seed, width=w, height=int(w * 0.8), resolution=res)
+
+
+def run(settings, cost_weight: float, seeds, queries: int, kinds=KINDS, resolutions=(0.05, 0.025)) -> dict:
+    """{setting: [(cost ratio, kind, seed, resolution, expanded), ...]} and under None the whole graph's
+    expanded nodes."""
+    from metric_planner_ros.core import MetricPlanner
+    from metric_planner_ros.core.plan.heuristic import goal_bound
+    from metric_planner_ros.core.plan.map_field import field_for
+    planner = MetricPlanner.load(cost_weight=cost_weight)
+    out = {s: [] for s in settings}
+    out[None] = []
+    for kind, seed, res, m in _maps(kinds, seeds, resolutions):
+        prep = planner.prepare_map(m, robot_radius=0.2)
+        gr, lat = prep.graph, prep.lattice
+        rng = np.random.default_rng(seed)
+        nodes = np.flatnonzero(gr.bits != 0)
+        n = 0
+        while n < queries:
+            a, b = (int(x) for x in rng.choice(nodes, 2))         # start a, goal b
+            if a == b or gr.components[a] != gr.components[b]:
+                continue
+            n += 1
+            _, _, g, lam, window, undo = field_for(planner, prep, lat.half_points[b])
+            try:
+                bound = goal_bound(lat.half_points[a], lat.half_points[b], gr, math.sqrt(max(lam, 0.0)),
+                                   prep.deficits, window)
+                ref, expanded, _ = gr.search(g, prep.weight, b, a, lam, bound)
+                out[None].append(expanded)
+                for s in settings:
+                    cost, expanded, _ = gr.search(g, prep.weight, b, a, lam, bound, s)
+                    out[s].append((cost / ref, kind, seed, res, expanded))
+            finally:
+                undo()
     return out
 
 
@@ -56,13 +82,16 @@ def main(argv=None) -> int:
     seeds = [int(s) for s in args.seeds.split(",")]
     res = run(settings, args.cost_weight, seeds, args.queries, kinds=tuple(args.kinds.split(",")))
     print(f"cost_weight {args.cost_weight}, seeds {seeds}, {args.queries} queries per map")
-    print("| eps, slack | queries | whole graph's cost | cost ratio max | worst (ratio, kind, seed, resolution) |")
-    print("|---|--:|--:|--:|---|")
+    print(f"whole graph: expanded median {np.median(res.pop(None)):.0f}")
+    print("| eps, slack | queries | whole graph's cost | cost ratio max | expanded median | worst (ratio, kind, seed, "
+          "resolution) |")
+    print("|---|--:|--:|--:|--:|---|")
     for s, rows in res.items():
         r = np.array([x[0] for x in rows])
         worst = sorted((x for x in rows if x[0] > 1 + 1e-9), reverse=True)[:3]
-        print(f"| {s[0]:g}, {s[1]:g} | {len(r)} | {np.mean(r <= 1 + 1e-9):.4f} | {r.max():.4f} | "
-              + "; ".join(f"{x[0]:.4f} {x[1]} {x[2]} {x[3]}" for x in worst) + " |")
+        print(f"| {s[0]:g}, {s[1]:g} | {len(r)} | {np.sum(r <= 1 + 1e-9)} / {len(r)} | {r.max():.4f} | "
+              f"{np.median([x[4] for x in rows]):.0f} | " + "; ".join(f"{x[0]:.4f} {x[1]} {x[2]} {x[3]}" for x in worst)
+              + " |")
     return 0
 
 

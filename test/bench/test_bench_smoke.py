@@ -96,9 +96,11 @@ def test_map_search_bench_reports_its_queries(capsys):
 
 def test_map_corridor_bench_compares_the_corridor_with_the_whole_graph(capsys):
     from bench import map_corridor
-    res = map_corridor.run([(0.02, 2.0), (0.0, 0.0)], 0.0, [3], 4, kinds=("doorways",), resolutions=(0.05,))
+    res = map_corridor.run([(0.02, 2.0), (0.0, 0.0)], 0.0, [3], 4, kinds=("doorways", "tb3_sandbox"),
+                           resolutions=(0.05,))
+    assert len(res.pop(None)) == 8
     for rows in res.values():
-        assert len(rows) == 4 and all(r[0] >= 1 - 1e-9 for r in rows)   # never below the whole graph's shortest
+        assert len(rows) == 8 and all(r[0] >= 1 - 1e-9 for r in rows)   # never below the whole graph's shortest
     assert map_corridor.main(["--settings", "0.02:2", "--seeds", "3", "--queries", "2", "--kinds", "rooms"]) == 0
     line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| 0.02, 2 |")]
     assert len(line) == 1 and int(line[0].split("|")[2]) == 4           # 2 queries x 2 resolutions

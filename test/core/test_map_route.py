@@ -2,6 +2,7 @@
 edges join, its distances are the shortest block walks, and the search restricted to the corridor returns the
 unrestricted search's cost (or falls back to the whole graph where the corridor has no path)."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,9 +11,13 @@ from scipy.sparse.csgraph import dijkstra
 
 from metric_planner_ros.core import MetricPlanner
 from metric_planner_ros.core.plan import map_planner
+from metric_planner_ros.core.plan.heuristic import goal_bound
+from metric_planner_ros.core.plan.map_field import field_for
 from metric_planner_ros.core.plan.route import _DIR_OF, _EVERY_BLOCK, _MOVES, _block_moves, _block_search
 from metric_planner_ros.core.research import maps
-from metric_planner_ros.core.world.occupancy import OccupancyMap
+from metric_planner_ros.core.world.occupancy import OccupancyMap, load_map
+
+SANDBOX = Path(__file__).resolve().parents[2] / "config" / "maps" / "tb3_sandbox.yaml"
 
 
 def test_block_moves_are_the_knight_moves_of_joined_block_pairs():
@@ -75,23 +80,22 @@ def test_block_distances_are_shortest_block_walks(prepared):
                 v = u + dr * br.nbx + dc
                 rows.append(u)
                 cols.append(v)
-                w.append(math.hypot(dc * br.wx, dr * br.wy) * 0.5 * (br.weight[u] + br.weight[v]))
+                w.append(math.hypot(dc * br.wx, dr * br.wy))
     g = csr_matrix((w, (rows, cols)), shape=(n, n))
-    assert br.weight.min() >= 1.0 and br.weight.max() > 1.0            # the costs weigh the blocks
     rng = np.random.default_rng(1)
     roots = rng.choice(np.flatnonzero(br.moves != 0), 4, replace=False)
     for root in roots:
         ref = dijkstra(g, indices=int(root))
         dist = np.empty(n)
         # towards no block (-1): no stop, every block the walks reach
-        d, _ = _block_search(br.moves, br.weight, br.nbx, br.nby, int(root), -1, 0.0, 0.0, 1.0, float(br.wx),
-                             float(br.wy), *br._forms, _EVERY_BLOCK, dist, br._pos, br._heap, br._key)
+        d, _ = _block_search(br.moves, br.nbx, br.nby, int(root), -1, 0.0, 0.0, 1.0, float(br.wx), float(br.wy),
+                             *br._forms, _EVERY_BLOCK, dist, br._pos, br._heap, br._key)
         assert np.allclose(dist, ref, rtol=1e-12, atol=1e-12) and d == np.inf
         assert np.isfinite(ref).sum() > 0.5 * n
         # towards another block: exact wherever dist + gauge <= (1 + eps) d + extra, +inf elsewhere
         other = int(roots[0]) if root != roots[0] else int(roots[1])
-        d, _ = _block_search(br.moves, br.weight, br.nbx, br.nby, int(root), other, 0.05, 1.0, -1.0, float(br.wx),
-                             float(br.wy), *br._forms, _EVERY_BLOCK, dist, br._pos, br._heap, br._key)
+        d, _ = _block_search(br.moves, br.nbx, br.nby, int(root), other, 0.05, 1.0, -1.0, float(br.wx), float(br.wy),
+                             *br._forms, _EVERY_BLOCK, dist, br._pos, br._heap, br._key)
         assert d == pytest.approx(ref[other], rel=1e-12)
         c, r = np.arange(n) % br.nbx, np.arange(n) // br.nbx
         ax, ay = np.abs(c - other % br.nbx) * br.wx, np.abs(r - other // br.nbx) * br.wy
@@ -101,29 +105,62 @@ def test_block_distances_are_shortest_block_walks(prepared):
         assert np.all(np.isinf(dist[~(ref + gauge <= 1.05 * d + 1.0 + 1e-9)]))
 
 
-@pytest.mark.parametrize("kind, seed, res, cost_weight", [("doorways", 1, 0.05, 0.0), ("corridors", 2, 0.05, 4.0),
-                                                          ("rooms", 3, 0.025, 4.0), ("warehouse", 4, 0.05, 0.0)])
-def test_the_corridor_search_returns_the_whole_graphs_cost(kind, seed, res, cost_weight):
-    pl = MetricPlanner.load(cost_weight=cost_weight)
-    m = maps.generate(kind, seed, width=300, height=240, resolution=res)
+def _searched_as_plan_map(pl, prep, a, b, corridor):
+    """(whole graph's (cost, expanded), the corridor's (cost, expanded, chain)) of start a, goal b, searched as
+    ``plan_map`` searches: from the goal, on the field with the goal's windowed term, with the goal bound."""
+    gr, lat = prep.graph, prep.lattice
+    _, _, g, lam, window, undo = field_for(pl, prep, lat.half_points[b])
+    try:
+        bound = goal_bound(lat.half_points[a], lat.half_points[b], gr, math.sqrt(max(lam, 0.0)), prep.deficits,
+                           window)
+        return gr.search(g, prep.weight, b, a, lam, bound)[:2], gr.search(g, prep.weight, b, a, lam, bound, corridor)
+    finally:
+        undo()
+
+
+@pytest.mark.parametrize("kind, seed, res, used", [("doorways", 1, 0.05, 5), ("corridors", 2, 0.05, 5),
+                                                   ("rooms", 3, 0.025, 5), ("warehouse", 4, 0.05, 5),
+                                                   ("tb3_sandbox", 5, 0.05, 0)])    # short detours: little use
+def test_the_corridor_search_returns_the_whole_graphs_cost(kind, seed, res, used):
+    pl = MetricPlanner.load(cost_weight=0.0)
+    m = load_map(SANDBOX) if kind == "tb3_sandbox" else maps.generate(kind, seed, width=300, height=240,
+                                                                      resolution=res)
     prep = pl.prepare_map(m, robot_radius=0.2)
     gr = prep.graph
-    corridor = map_planner.MAP_CORRIDOR if prep.lnrho is None else map_planner.MAP_CORRIDOR_COSTS
-    assert (prep.lnrho is None) == (cost_weight == 0.0)
+    assert prep.lnrho is None                               # no costs: the planner's corridor
     rng = np.random.default_rng(seed)
     nodes = np.flatnonzero(gr.bits != 0)
     checked = fewer = 0
-    while checked < 15:
+    while checked < 25:
         a, b = (int(x) for x in rng.choice(nodes, 2))
         if gr.components[a] != gr.components[b] or a == b:
             continue
-        ref, ref_expanded, ref_chain = gr.search(prep.g, prep.weight, a, b, prep.lambda_min)
-        cost, expanded, chain = gr.search(prep.g, prep.weight, a, b, prep.lambda_min, None, corridor)
-        assert cost == pytest.approx(ref, rel=1e-12), (a, b)
-        assert chain[0] == b and chain[-1] == a
+        (ref, ref_expanded), (cost, expanded, chain) = _searched_as_plan_map(pl, prep, a, b, map_planner.MAP_CORRIDOR)
+        assert cost == pytest.approx(ref, rel=1e-12), (a, b, cost / ref)
+        assert chain[0] == a and chain[-1] == b
         checked += 1
         fewer += expanded < ref_expanded
-    assert fewer >= 5                   # the corridor is used, not only the fallback or the skip
+    assert fewer >= used                # the corridor is used, not only the fallback or the skip
+
+
+def test_with_costs_the_planner_searches_the_whole_graph():
+    # the blocks know lengths only: on Nav2's cramped sandbox with its inflation costs (cost_weight 4), a corridor
+    # weighted by the blocks' least conformal factors gave paths up to 15 % dearer (docs/DESIGN.md); plan_map runs
+    # none there
+    pl = MetricPlanner.load(cost_weight=4.0)
+    prep = pl.prepare_map(load_map(SANDBOX), robot_radius=0.2)
+    assert prep.lnrho is not None
+    lat, rng = prep.lattice, np.random.default_rng(11)
+    nodes = np.flatnonzero(prep.graph.bits != 0)
+    checked = 0
+    while checked < 8:
+        a, b = (int(x) for x in rng.choice(nodes, 2))
+        if prep.graph.components[a] != prep.graph.components[b] or a == b:
+            continue
+        r = pl.plan_map(prep, lat.half_points[a], lat.half_points[b])
+        (_, ref_expanded), _ = _searched_as_plan_map(pl, prep, a, b, None)
+        assert r.success and r.expanded == ref_expanded
+        checked += 1
 
 
 def test_a_wall_inside_blocks_falls_back_to_the_whole_graph():

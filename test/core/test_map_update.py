@@ -48,7 +48,7 @@ def test_an_update_gives_the_graph_of_a_fresh_preparation(planner, kind, seed, r
     assert np.array_equal(up.unsafe, fresh.unsafe)
     assert np.array_equal(up.clear, fresh.clear) and np.array_equal(up.usable, fresh.usable)
     assert np.array_equal(up.graph.fine, fresh.graph.fine) and np.array_equal(up.graph.bits, fresh.graph.bits)
-    for name in ("rbits", "moves", "weight"):                     # the search's block routes (plan.route)
+    for name in ("rbits", "moves"):                               # the search's block routes (plan.route)
         assert np.array_equal(getattr(up.graph.routes, name), getattr(fresh.graph.routes, name)), name
     nodes = np.flatnonzero(fresh.graph.bits != 0)
     assert same_partition(up.graph.components, fresh.graph.components, nodes)
@@ -74,7 +74,6 @@ def test_an_update_of_a_costmap_follows_its_costs_and_cells(planner):
     assert planner.update_map(prep, new) is prep
     assert np.array_equal(prep.clear, fresh.clear) and np.array_equal(prep.graph.bits, fresh.graph.bits)
     assert np.array_equal(prep.weight, fresh.weight) and prep.robot_radius == 0.0
-    assert np.array_equal(prep.graph.routes.weight, fresh.graph.routes.weight)
     assert np.array_equal(prep.graph.routes.moves, fresh.graph.routes.moves)
 
 

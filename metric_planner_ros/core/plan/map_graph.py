@@ -445,10 +445,6 @@ class MapGraph:
             _multiresolution(self.fine, c, self.far, self.mx, self.my, lat.dj, lat.di, len(lat.offsets), self.bits,
                              max(f0 - 4, 0), min(f1 + 4, self.my), max(g0 - 4, 0), min(g1 + 4, self.mx))
 
-    def set_weights(self, w: np.ndarray, window=None) -> None:
-        """The conformal factors (per node) the block routes weigh their moves by (``BlockRoutes.set_weights``)."""
-        self.routes.set_weights(w, window)
-
     def set_grid(self, grid) -> None:
         """The blocked cells the exact edge tests read from now on (a map update)."""
         self._grid = grid

@@ -50,10 +50,9 @@ from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearan
 from .result import PlanResult, failed
 from .smoother import smooth
 
-# the search's block corridor (plan.route): (eps, slack in block diagonals) on a map without costs and with them
-# (the blocks weigh their moves by their least conformal factor, which a path near a wall pays more than)
+# the search's block corridor (plan.route): (eps, slack in block diagonals), on maps without costs (with costs the
+# search runs on the whole graph: the blocks know lengths only)
 MAP_CORRIDOR = (0.02, 2.0)
-MAP_CORRIDOR_COSTS = (0.1, 3.0)
 MAP_REFINE_RETRY = 0.25      # cells: the smoother's guard margin grown by this when its result came too close
 MAP_REFINE_POINTS = 2048     # the smoother's point budget on maps: about one point per graph node of the path
 # The choices below and the measurements behind them: docs/DESIGN.md, "Planning on maps".
@@ -182,8 +181,6 @@ def _prepare_map(planner, m: OccupancyMap, robot_radius, extra_discs, resolution
     prep.weight, prep.lnrho = conformal(planner, m if costs is None else costs, lat, costs is not None)
     t2 = time.perf_counter()
     prep.graph = MapGraph(lat, prep.clear, r, grid, extra, planner.guard)   # metric only: every edge
-    if costs is not None:
-        prep.graph.set_weights(prep.weight)
     t_graph = time.perf_counter()
     prep.timings = {"decompose": (t1 - t0) * 1e3, "guard": (t2 - t1) * 1e3, "graph": (t_graph - t2) * 1e3}
     t2 = t_graph
@@ -425,7 +422,7 @@ def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float)
             s_node, t_node = entry
             bound = goal_bound(lat.half_points[s_node], lat.half_points[t_node], prep.graph, math.sqrt(max(lam, 0.0)),
                                prep.deficits, window)
-            corridor = MAP_CORRIDOR if prep.lnrho is None else MAP_CORRIDOR_COSTS
+            corridor = MAP_CORRIDOR if prep.lnrho is None else None
             _, expanded, chain = prep.graph.search(g, prep.weight, t_node, s_node, lam, bound, corridor)
             if len(chain):
                 grid_path = _dedupe(np.vstack([start, lat.half_points[chain], goal]))

@@ -133,9 +133,8 @@ def _update_costs(planner, prep: PreparedMap, m: OccupancyMap, changed: np.ndarr
             costs = inflation_costs(sub, prep.given_radius, planner.inflation_radius, planner.cost_scaling_factor)
             nc = np.minimum(costs, 252).astype(np.float32) / np.float32(252)
             at = (s0, t0)
-        window = _node_window(lat, m, (w0, w1, v0, v1))
-        conformal(planner, m, lat, True, window=window, out=(prep.weight, prep.lnrho), cells=nc, cells_at=at)
-        prep.graph.set_weights(prep.weight, window)
+        conformal(planner, m, lat, True, window=_node_window(lat, m, (w0, w1, v0, v1)),
+                   out=(prep.weight, prep.lnrho), cells=nc, cells_at=at)
 
 
 def _node_window(lat, m: OccupancyMap, cells) -> tuple[int, int, int, int]:

@@ -1,12 +1,12 @@
 """The map search's corridor: shortest routes over blocks of the search graph (compiled).
 
 A distance bound (``plan.heuristic``) does not see walls: in a maze of rooms, A* with it expands every room that
-lies towards the target before the door that leads there. ``BlockRoutes`` cuts the lattice into blocks of
-8 × 8 nodes (``ROUTE_SHIFT``) and joins two of the 8 neighbouring blocks when an edge of the search
-graph joins a node of one to a node of the other: a path of the graph visits a walk of joined blocks, so the
-block graph connects at least what the search graph connects. ``distances`` is a Dijkstra over the blocks with
-16 neighbours (a knight's move when one of its two block paths is joined) whose lengths are the centres'
-distances, within 2.7 % of the straight line in open space.
+lies towards the target before the door that leads there. ``BlockRoutes`` cuts the lattice into blocks of 8 × 8
+nodes (``ROUTE_SHIFT``) and joins two of the 8 neighbouring blocks when an edge of the search graph joins a node of
+one to a node of the other: a path of the graph visits a walk of joined blocks, so the block graph connects at
+least what the search graph connects. Its searches (``_block_search``) have 16 moves (a knight's move when one of
+its two block paths is joined) whose lengths are the centres' distances, within 2.7 % of the straight line in
+open space.
 
 ``corridor`` keeps the blocks b with d_s(b) + d_t(b) <= (1 + eps) d + slack diagonals (d_s, d_t: block
 distances from the blocks of the two ends, d = d_s of the target's block): the blocks of routes at most that much
@@ -15,6 +15,10 @@ first and on the whole graph only if that finds no path, so the search stays com
 shortest whenever the shortest path's blocks are in the corridor. A block centre is off a path through its block
 by up to half a diagonal and a path may cut a block's corner, so a path's blocks can exceed its length by a few
 diagonals; the slack pays for that. test/core/test_map_route.py checks the costs against the unrestricted search.
+
+The blocks know lengths only, so the planner uses the corridor on maps without costs (``map_planner``): with a
+costmap the cheapest path may be a longer route that keeps off the walls, and no block weight we tried ranks the
+routes as the path pays them (docs/DESIGN.md, "The corridor").
 """
 from __future__ import annotations
 
@@ -109,27 +113,14 @@ def _block_moves(rbits, nbx, nby, out, r0, r1, c0, c1):
 
 
 @njit
-def _block_weights(w, mx, my, B, nbx, out, r0, r1, c0, c1):
-    """Write into ``out`` the least conformal factor ``w`` (per lattice node) of each block of rows r0..r1-1,
-    columns c0..c1-1."""
-    for br in range(r0, r1):
-        for bc in range(c0, c1):
-            m = np.inf
-            for a in range(br * B, min(br * B + B, my)):
-                for b in range(bc * B, min(bc * B + B, mx)):
-                    m = min(m, w[a * mx + b])
-            out[br * nbx + bc] = m
-
-
-@njit
-def _block_search(moves, weight, nbx, nby, root, other, eps, extra, detour, wx, wy, gp, gq, within, dist, pos,
-                  heap, key):
+def _block_search(moves, nbx, nby, root, other, eps, extra, detour, wx, wy, gp, gq, within, dist, pos, heap, key):
     """Shortest block distances from ``root`` by the block moves ``moves`` (``_block_moves``; block spacings wx,
-    wy; a move costs its length times the mean of its blocks' ``weight``, >= 1), on the blocks with ``within`` true (all if empty), in the order of dist + gauge(block − ``other``) (the
-    block lattice's free-space distance, forms gp, gq: a consistent bound). Once ``other`` is settled at d, it
-    returns at once if d <= ``detour`` times its gauge, else it stops past L = (1 + eps) d + extra: every block
-    with dist + gauge <= L then has its exact distance in ``dist``, the others +inf. ``pos``, ``heap`` and ``key``
-    are scratch (pos reset to -1 before return). Returns (d, its gauge) (d +inf if ``other`` is not reached)."""
+    wy; a move costs its length), on the blocks with ``within`` true (all if empty), in the order of dist +
+    gauge(block − ``other``) (the block lattice's free-space distance, forms gp, gq: a consistent bound). Once
+    ``other`` is settled at d, it returns at once if d <= ``detour`` times its gauge, else it stops past L =
+    (1 + eps) d + extra: every block with dist + gauge <= L then has its exact distance in ``dist``, the others
+    +inf. ``pos``, ``heap`` and ``key`` are scratch (pos reset to -1 before return). Returns (d, its gauge) (d
+    +inf if ``other`` is not reached)."""
     n = nbx * nby
     for q in range(n):
         dist[q] = np.inf
@@ -167,7 +158,7 @@ def _block_search(moves, weight, nbx, nby, root, other, eps, extra, detour, wx, 
                 v = r * nbx + c
                 if (restrict and not within[v]) or pos[v] == -2:
                     continue
-                nd = du + length[k] * 0.5 * (weight[u] + weight[v])
+                nd = du + length[k]
                 if nd < dist[v]:
                     dist[v] = nd
                     key[v] = nd + _block_gauge(c, r, oc, orow, wx, wy, gp, gq)
@@ -209,7 +200,6 @@ class BlockRoutes:
         n = self.nbx * self.nby
         self.rbits = np.zeros(n, dtype=np.uint8)
         self.moves = np.zeros(n, dtype=np.uint16)
-        self.weight = np.ones(n)
         self._ds, self._dt, self._key = np.empty(n), np.empty(n), np.empty(n)
         self._pos, self._heap = np.full(n, -1, dtype=np.int32), np.empty(n, dtype=np.int32)
         self.update((0, self.my, 0, self.mx))
@@ -226,15 +216,6 @@ class BlockRoutes:
         _block_moves(self.rbits, self.nbx, self.nby, self.moves, max(r0 - 2, 0), min(r1 + 2, self.nby),
                      max(c0 - 2, 0), min(c1 + 2, self.nbx))      # a knight's move reads the next block's joins
 
-    def set_weights(self, w: np.ndarray, window=None) -> None:
-        """The blocks' conformal factors from ``w`` (per lattice node, >= 1: ``map_costs.conformal``), on the blocks
-        that hold nodes of ``window`` (rows a0..a1-1, columns b0..b1-1; default all): a block's least, so a
-        narrow door's blocks (all within the inflation) cost what any path through them pays at least."""
-        a0, a1, b0, b1 = (0, self.my, 0, self.mx) if window is None else window
-        B = self.B
-        _block_weights(np.ascontiguousarray(w, dtype=np.float64), self.mx, self.my, B, self.nbx, self.weight,
-                       a0 // B, min(-(-a1 // B), self.nby), b0 // B, min(-(-b1 // B), self.nbx))
-
     def block_of(self, node: int) -> int:
         return (int(node) // self.mx) // self.B * self.nbx + (int(node) % self.mx) // self.B
 
@@ -248,13 +229,13 @@ class BlockRoutes:
         extra = slack * self.diag
         dt, ds = self._dt, self._ds
         s, t = self.block_of(source), self.block_of(target)
-        d, straight = _block_search(self.moves, self.weight, self.nbx, self.nby, t, s, float(eps), extra, float(detour),
-                                    float(self.wx), float(self.wy), *self._forms, _EVERY_BLOCK, dt, self._pos,
-                                    self._heap, self._key)
+        search = lambda a, b, skip, within, out: _block_search(
+            self.moves, self.nbx, self.nby, a, b, float(eps), extra, float(skip), float(self.wx), float(self.wy),
+            *self._forms, within, out, self._pos, self._heap, self._key)
+        d, straight = search(t, s, detour, _EVERY_BLOCK, dt)
         if d <= detour * straight:
             return None
         if not d < np.inf:
             return np.zeros(self.nbx * self.nby, dtype=np.bool_)
-        _block_search(self.moves, self.weight, self.nbx, self.nby, s, t, float(eps), extra, 0.0, float(self.wx), float(self.wy),
-                      *self._forms, dt < np.inf, ds, self._pos, self._heap, self._key)
+        search(s, t, -1.0, dt < np.inf, ds)
         return ds + dt <= (1.0 + eps) * d + extra
