@@ -101,6 +101,8 @@ def test_map_corridor_bench_compares_the_corridor_with_the_whole_graph(capsys):
     assert len(res.pop(None)) == 8
     for rows in res.values():
         assert len(rows) == 8 and all(r[0] >= 1 - 1e-9 for r in rows)   # never below the whole graph's shortest
+    big = map_corridor.run([(0.0, 2.0)], 0.0, [], 3, large=[("rooms", 3, 120, 90, 0.05)])   # --large's path
+    assert len(big.pop(None)) == 3 and all(r[1] == "rooms" and r[5] > 0 for r in big[(0.0, 2.0)])
     assert map_corridor.main(["--settings", "0.02:2", "--seeds", "3", "--queries", "2", "--kinds", "rooms"]) == 0
     line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| 0.02, 2 |")]
     assert len(line) == 1 and int(line[0].split("|")[2]) == 4           # 2 queries x 2 resolutions

@@ -51,8 +51,9 @@ from .result import PlanResult, failed
 from .smoother import smooth
 
 # the search's block corridor (plan.route): (eps, slack in block diagonals), on maps without costs (with costs the
-# search runs on the whole graph: the blocks know lengths only)
-MAP_CORRIDOR = (0.02, 2.0)
+# search runs on the whole graph: the blocks know lengths only); eps 0: on long routes eps d widened the corridor by
+# metres (docs/DESIGN.md, "The corridor")
+MAP_CORRIDOR = (0.0, 2.0)
 MAP_REFINE_RETRY = 0.25      # cells: the smoother's guard margin grown by this when its result came too close
 MAP_REFINE_POINTS = 2048     # the smoother's point budget on maps: about one point per graph node of the path
 # The choices below and the measurements behind them: docs/DESIGN.md, "Planning on maps".
