@@ -245,3 +245,30 @@ def test_a_smoothed_path_that_falls_short_of_the_margin_is_smoothed_again(sandbo
     assert r.success and r.refined and r.clearance > pl.guard_margin
     assert len(guards) == 2 and guards[1] > guards[0]          # it took the second smoothing
     assert r.length <= 1.02 * 2.4919 and dense_clearance_ok(r.path, sandbox, ROBOT)
+
+
+def test_the_first_retry_grows_the_guard_by_the_shortfall_only():
+    # corridors s1 333x517: four queries whose first smoothing came 0.2-1.9 mm short of the 2 mm margin at a corner.
+    # The old retry (a quarter cell, 12.5 mm) kept every one 2-3 cm off the walls, 0.4-1.8 % dearer than the grid
+    # path, which was returned; grown by twice the shortfall (+ 0.5 mm) the smoothed path is kept.
+    from metric_planner_ros.core.plan import map_planner
+    pl = MetricPlanner.load(cost_weight=0.0)
+    m = maps.generate("corridors", 1, width=333, height=517, resolution=0.05)
+    prep = pl.prepare_map(m, robot_radius=ROBOT)
+    last = pl.guard_margin + map_planner.MAP_REFINE_RETRY * m.resolution
+    real, guards = map_planner.smooth, []
+    map_planner.smooth = lambda *a, **k: guards.append(a[6]) or real(*a, **k)
+    retried = 0
+    try:
+        for a, b in (((-5.5, -6.4), (-6.15, 11.45)), ((6.45, -7.9), (4.4, -4.6)), ((-7.6, -2.9), (0.4, -3.2)),
+                     ((-2.45, 8.2), (4.4, -6.05))):
+            guards.clear()
+            r = pl.plan_map(prep, np.array(a), np.array(b))
+            assert r.success and r.clearance > pl.guard_margin and dense_clearance_ok(r.path, m, ROBOT)
+            if len(guards) > 1:
+                retried += 1
+                assert pl.guard_margin < guards[1] < last            # the nudge, not the quarter cell
+                assert r.refined and r.cost < r.cost_grid
+    finally:
+        map_planner.smooth = real
+    assert retried >= 3

@@ -54,7 +54,8 @@ from .smoother import smooth
 # search runs on the whole graph: the blocks know lengths only); eps 0: on long routes eps d widened the corridor by
 # metres (docs/DESIGN.md, "The corridor")
 MAP_CORRIDOR = (0.0, 2.0)
-MAP_REFINE_RETRY = 0.25      # cells: the smoother's guard margin grown by this when its result came too close
+MAP_REFINE_NUDGE = 5e-4      # m: the first retry's guard margin grows by twice the shortfall plus this (_refined)
+MAP_REFINE_RETRY = 0.25      # cells: the last retry's guard margin grows by this (_refined)
 MAP_REFINE_POINTS = 2048     # the smoother's point budget on maps: about one point per graph node of the path
 # The choices below and the measurements behind them: docs/DESIGN.md, "Planning on maps".
 MAP_MAX_DISC_RADIUS = 0.5    # m: larger discs than the training scenes' radii gave one trained model saturated fields
@@ -326,15 +327,17 @@ def _refined(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray, margin
     """The smoother from ``path`` (endpoints fixed) on the map's field: (path, exact cost, clearance) when it stays
     in the map and clears the obstacles by more than ``margin``, else None. The smoother keeps its points off the
     obstacles by the lattice's bilinear distance, which can overstate the exact one by a fraction of a cell at a
-    corner: a result that falls short of ``margin`` is smoothed once more from the same path with the guard margin
-    grown by ``MAP_REFINE_RETRY`` cells (else the grid path, up to a few % longer, would be returned)."""
+    corner: a result that falls short of ``margin`` is smoothed again from the same path with the guard margin
+    grown by twice the shortfall plus ``MAP_REFINE_NUDGE`` (the shortfall is local to the corner, so this pushes
+    the path off it by about what it lacked), and if that falls short too, by ``MAP_REFINE_RETRY`` cells (which
+    keeps the whole path a few cm off the walls: often dearer than the grid path, which is then returned)."""
     if not (planner.refine and planner.refine_iters > 0 and len(path) > 2):
         return None
     points = max(planner.refine_points, min(MAP_REFINE_POINTS, len(path)))
     s_lat, s_h, s_d, s_l = _smoother_field(prep, h, path, 2 * prep.lattice.max_edge)
-    guards = (planner.guard_margin,) + ((planner.guard_margin + MAP_REFINE_RETRY * prep.map.resolution,)
-                                        if planner.guard else ())      # without the guard no margin is kept
-    for guard in guards:
+    guard = planner.guard_margin
+    last = planner.guard_margin + MAP_REFINE_RETRY * prep.map.resolution
+    for attempt in range(3 if planner.guard else 1):      # without the guard no margin is kept
         cand = smooth(s_lat, s_h, path, np.zeros((0, 3)), planner.refine_iters, 1, guard, points,
                       s_d if planner.guard else None, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
         if cand is None or not _inside(prep.map, cand):
@@ -342,6 +345,10 @@ def _refined(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray, margin
         c = _clearance(prep, cand)
         if c > margin:
             return cand, exact(cand), c
+        grown = min(guard + 2.0 * (margin - c) + MAP_REFINE_NUDGE, last) if attempt == 0 else last
+        if grown <= guard:
+            break
+        guard = grown
     return None
 
 
