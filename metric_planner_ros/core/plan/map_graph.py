@@ -292,7 +292,7 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, oj, oi, mid, hx, hy, source
     edge costs less than s_out |δ| (the deficit nodes b_off pays for, the goal's ball); closed nodes are not opened
     again (that cost 10-15 % per expansion), so the path's cost is within b_off + (s_out − s_in) 2 r_in of the
     shortest (test/core/test_map_heuristic.py; most searches are exact).
-    The arrays are reset before return."""
+    dist, pred and pos are reset before return; key holds the heap's keys per slot (scratch)."""
     tx, ty = (target % mx) * hx, (target // mx) * hy
     tie = 1.0 + 1e-9
     restrict = allowed.shape[0] > 0
@@ -303,7 +303,7 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, oj, oi, mid, hx, hy, source
     heap[0] = source
     pos[source] = 0
     dist[source] = 0.0
-    key[source] = 0.0
+    key[0] = 0.0
     expanded = 0
     found = False
     while size > 0:
@@ -311,7 +311,7 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, oj, oi, mid, hx, hy, source
         pos[u] = -2
         size -= 1
         if size > 0:
-            size = _pop_root(heap, pos, key, size)
+            size = _pop_root(heap, key, pos, size)
         if u == target:
             found = True
             break
@@ -350,9 +350,7 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, oj, oi, mid, hx, hy, source
                 ax, ay = abs(vb * hx - tx), abs(va * hy - ty)     # lattice_gauge, unrolled
                 D = max(max(p0 * ax + q0 * ay, p1 * ax + q1 * ay), max(p2 * ax + q2 * ay, p3 * ax + q3 * ay))
                 hv = s_out * D - (s_out - s_in) * min(D, 2.0 * r_in) - b_off
-                kv = nd + tie * max(hv, 0.0)
-                key[v] = kv
-                size = _push_or_decrease(heap, pos, key, v, kv, size)
+                size = _push_or_decrease(heap, key, pos, v, nd + tie * max(hv, 0.0), size)
     cost = dist[target] if found else np.inf
     n = 0
     if found:
@@ -371,7 +369,6 @@ def _astar(gxx, gxy, gyy, w, bits, mx, ex, ey, step, oj, oi, mid, hx, hy, source
     for q in range(n_touched):
         v = touched[q]
         dist[v] = np.inf
-        key[v] = np.inf
         pred[v] = -1
         pos[v] = -1
     return cost, expanded, chain
@@ -419,7 +416,7 @@ class MapGraph:
         self._edges(clear, (0, self.my, 0, self.mx))
         self.routes = BlockRoutes(self.bits, self.mx, self.my, self.offsets, self.hx, self.hy)
         self.components = _components(self.bits, self.mx, self.my, self.step)
-        self.dist, self.key = np.full(n, np.inf), np.full(n, np.inf)
+        self.dist, self.key = np.full(n, np.inf), np.empty(n)     # key: per heap slot (plan.search)
         self.pred, self.pos = np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32)
         self.heap, self.touched = np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int32)
 
@@ -467,10 +464,10 @@ class MapGraph:
         total = 0
         for allowed in masks:
             cost, expanded, chain = _astar(g[0], g[1], g[2], w, self.bits, self.mx, self.ex, self.ey, self.step,
-                                           self.oj, self.oi, self.mid, self.hx, self.hy, int(source), int(target), float(s_out),
-                                           float(s_in), float(r_in), float(b_off), *self.gauge_forms, allowed,
-                                           self.routes.shift, self.routes.nbx, self.dist, self.key, self.pred, self.pos,
-                                           self.heap, self.touched)
+                                           self.oj, self.oi, self.mid, self.hx, self.hy, int(source), int(target),
+                                           float(s_out), float(s_in), float(r_in), float(b_off), *self.gauge_forms,
+                                           allowed, self.routes.shift, self.routes.nbx, self.dist, self.key, self.pred,
+                                           self.pos, self.heap, self.touched)
             total += int(expanded)
             if len(chain):
                 break

@@ -119,15 +119,15 @@ def _block_search(moves, nbx, nby, root, other, eps, extra, detour, wx, wy, gp, 
     gauge(block − ``other``) (the block lattice's free-space distance, forms gp, gq: a consistent bound). Once
     ``other`` is settled at d, it returns at once if d <= ``detour`` times its gauge, else it stops past L =
     (1 + eps) d + extra: every block with dist + gauge <= L then has its exact distance in ``dist``, the others
-    +inf. ``pos``, ``heap`` and ``key`` are scratch (pos reset to -1 before return). Returns (d, its gauge) (d
-    +inf if ``other`` is not reached)."""
+    +inf. ``pos``, ``heap`` and ``key`` (the heap's keys, per slot) are scratch (pos reset to -1 before return).
+    Returns (d, its gauge) (d +inf if ``other`` is not reached)."""
     n = nbx * nby
     for q in range(n):
         dist[q] = np.inf
     oc, orow = other % nbx, other // nbx
     h0 = _block_gauge(root % nbx, root // nbx, oc, orow, wx, wy, gp, gq)
     dist[root] = 0.0
-    key[root] = h0
+    key[0] = h0
     size = 1
     heap[0] = root
     pos[root] = 0
@@ -138,12 +138,12 @@ def _block_search(moves, nbx, nby, root, other, eps, extra, detour, wx, wy, gp, 
     restrict = within.shape[0] > 0
     while size > 0:
         u = heap[0]
-        if key[u] > limit:
+        if key[0] > limit:
             break
         pos[u] = -2
         size -= 1
         if size > 0:
-            size = _pop_root(heap, pos, key, size)
+            size = _pop_root(heap, key, pos, size)
         du = dist[u]
         if u == other:
             d_other = du
@@ -161,8 +161,8 @@ def _block_search(moves, nbx, nby, root, other, eps, extra, detour, wx, wy, gp, 
                 nd = du + length[k]
                 if nd < dist[v]:
                     dist[v] = nd
-                    key[v] = nd + _block_gauge(c, r, oc, orow, wx, wy, gp, gq)
-                    size = _push_or_decrease(heap, pos, key, v, key[v], size)
+                    kv = nd + _block_gauge(c, r, oc, orow, wx, wy, gp, gq)
+                    size = _push_or_decrease(heap, key, pos, v, kv, size)
     for q in range(n):
         if pos[q] != -2:
             dist[q] = np.inf

@@ -41,7 +41,7 @@ def _search(cost, nx, dj, di, source, target, hx, hy, scale, xptr, xadj, xcost, 
     for k in range(D):
         step[k] = di[k] * nx + dj[k]
     dist = np.full(N, np.inf)
-    key = np.full(N, np.inf)                      # dist + heuristic (= dist for Dijkstra)
+    hkey = np.empty(N)                            # per heap slot: dist + heuristic (= dist for Dijkstra)
     pred = np.full(N, -9999, dtype=np.int32)
     pos = np.full(N, -1, dtype=np.int32)          # index in the heap; -1 not queued, -2 settled
     heap = np.empty(N, dtype=np.int32)
@@ -53,13 +53,13 @@ def _search(cost, nx, dj, di, source, target, hx, hy, scale, xptr, xadj, xcost, 
     heap[0] = source
     pos[source] = 0
     dist[source] = 0.0
-    key[source] = 0.0
+    hkey[0] = 0.0
     while size > 0:
         u = heap[0]
         pos[u] = -2
         size -= 1
         if size > 0:
-            size = _pop_root(heap, pos, key, size)
+            size = _pop_root(heap, hkey, pos, size)
         if u == target:
             break
         du = dist[u]
@@ -70,18 +70,18 @@ def _search(cost, nx, dj, di, source, target, hx, hy, scale, xptr, xadj, xcost, 
                     v = u + step[k]
                     if pos[v] != -2:
                         size = _relax(u, v, du + c, N0, nx, hx, hy, tx, ty, scale, target, xpos, dist, pred,
-                                      key, heap, pos, size)
+                                      hkey, heap, pos, size)
         if u + 1 < xptr.shape[0]:
             for e in range(xptr[u], xptr[u + 1]):
                 v = xadj[e]
                 if pos[v] != -2:
                     size = _relax(u, v, du + xcost[e], N0, nx, hx, hy, tx, ty, scale, target, xpos, dist, pred,
-                                  key, heap, pos, size)
+                                  hkey, heap, pos, size)
     return dist, pred
 
 
 @njit_inline
-def _relax(u, v, nd, N0, nx, hx, hy, tx, ty, scale, target, xpos, dist, pred, key, heap, pos, size):
+def _relax(u, v, nd, N0, nx, hx, hy, tx, ty, scale, target, xpos, dist, pred, hkey, heap, pos, size):
     """Lower v's distance to nd through u when that is shorter (the heap key adds the heuristic)."""
     if nd < dist[v]:
         dist[v] = nd
@@ -93,39 +93,39 @@ def _relax(u, v, nd, N0, nx, hx, hy, tx, ty, scale, target, xpos, dist, pred, ke
             else:
                 ex, ey = (v % nx) * hx - tx, (v // nx) * hy - ty
             kv += scale * math.sqrt(ex * ex + ey * ey)
-        key[v] = kv
-        size = _push_or_decrease(heap, pos, key, v, kv, size)
+        size = _push_or_decrease(heap, hkey, pos, v, kv, size)
     return size
 
 
 @njit
-def _pop_root(heap, pos, dist, size):
-    """Move heap[size] (the last item) to the root and sift it down; returns the heap size."""
+def _pop_root(heap, hkey, pos, size):
+    """Move heap[size] (the last item) to the root and sift it down; returns the heap size. ``hkey[i]`` is the key
+    of the node in slot i (kept beside the heap: a sift compares contiguous keys, not keys scattered per node)."""
     v = heap[size]
-    dv = dist[v]
+    dv = hkey[size]
     i = 0
     c = 1
     while c < size:
-        if c + 1 < size and dist[heap[c + 1]] < dist[heap[c]]:
+        if c + 1 < size and hkey[c + 1] < hkey[c]:
             c += 1
-        if not dist[heap[c]] < dv:
+        if not hkey[c] < dv:
             break
-        i = _move(heap, pos, c, i)
+        i = _move(heap, hkey, pos, c, i)
         c = 2 * i + 1
-    _move_item(heap, pos, v, i)
+    _place(heap, hkey, pos, v, dv, i)
     return size
 
 
 @njit
-def _push_or_decrease(heap, pos, dist, v, nd, size):
-    """Push v (pos -1) or decrease its key to nd (dist[v] already nd), sifting up; returns the heap size."""
+def _push_or_decrease(heap, hkey, pos, v, nd, size):
+    """Push v (pos -1) or decrease its key to nd, sifting up; returns the heap size."""
     i = pos[v]
     if i < 0:
         i = size
         size += 1
-    while i > 0 and dist[heap[(i - 1) // 2]] > nd:
-        i = _move(heap, pos, (i - 1) // 2, i)
-    _move_item(heap, pos, v, i)
+    while i > 0 and hkey[(i - 1) // 2] > nd:
+        i = _move(heap, hkey, pos, (i - 1) // 2, i)
+    _place(heap, hkey, pos, v, nd, i)
     return size
 
 
@@ -140,15 +140,16 @@ def low_bit_index(low):
 
 
 @njit_inline
-def _move(heap, pos, src, dst):
-    """heap[dst] = heap[src] (its position updated); returns src, the slot now free."""
-    _move_item(heap, pos, heap[src], dst)
+def _move(heap, hkey, pos, src, dst):
+    """Slot dst takes slot src's node and key (its position updated); returns src, the slot now free."""
+    _place(heap, hkey, pos, heap[src], hkey[src], dst)
     return src
 
 
 @njit_inline
-def _move_item(heap, pos, v, i):
+def _place(heap, hkey, pos, v, kv, i):
     heap[i] = v
+    hkey[i] = kv
     pos[v] = i
 
 
