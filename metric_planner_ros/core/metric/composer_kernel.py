@@ -208,8 +208,8 @@ def _candidates(starts, ends, px, py, kx, ky, r2, goal_idx, g2, gx0, gy0, cell, 
                         stamp[k] = b
                         buf[c] = k
                         c += 1
-        for i in range(wide_idx.shape[0]):
-            k = wide_idx[i]
+        for i in range(wide_idx.shape[0]):      # the bins' test again: a shared helper (inlined or not) made
+            k = wide_idx[i]                      # exact path costs 2x slower under numba 0.68 (measured)
             dx = max(max(xlo - kx[k], kx[k] - xhi), 0.0)
             dy = max(max(ylo - ky[k], ky[k] - yhi), 0.0)
             if dx * dx + dy * dy < r2[k] and stamp[k] != b:
