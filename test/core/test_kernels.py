@@ -207,6 +207,18 @@ def test_lattice_tiles_are_the_lattices_rectangles_row_by_row(mx, my, tile):
     assert all(a == b for (_, a), (b, _) in zip(ranges, ranges[1:]))
 
 
+@pytest.mark.parametrize("nx, ny", [(2, 2), (3, 5), (17, 9), (40, 23)])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_node_to_half_rows_is_the_half_lattice_gathered_in_tile_order(nx, ny, dtype):
+    # the compiled gather equals the numpy interpolation, gathered and transposed, bit for bit
+    lat = Lattice((-3.0, 1.0, 2.0, 7.5), nx, ny, OFFSETS_16)
+    h = np.random.default_rng(nx * ny).normal(size=(lat.size, 3)).astype(dtype)
+    for perm in (lat.tile_order(True, 4)[0], np.arange(lat.mx * lat.my)[::-3]):
+        got = lat.node_to_half_rows(h, perm)
+        want = lat.node_to_half(h)[perm].T
+        assert got.dtype == dtype and got.flags.c_contiguous and np.array_equal(got, want)
+
+
 def test_composer_is_a_sum_over_keypoints():
     # every keypoint contributes an independent term: H(K1 + K2) = H(K1) + H(K2) (Eq. superposition)
     model = random_network(5)

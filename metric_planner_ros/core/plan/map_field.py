@@ -66,7 +66,7 @@ def obstacle_field(planner, prep: PreparedMap):
             rest = node_perm[~need]
             hn[rest, 0] = hn[rest, 2] = fill
     perm = lat.tile_order(True, TILE)[0]
-    hc = np.ascontiguousarray(lat.node_to_half(hn)[perm].T)
+    hc = lat.node_to_half_rows(hn, perm)
     live = np.logical_or.reduceat(np.any(hc != 0, axis=0), prep.tile_ranges[0])
     return hc, live
 
