@@ -104,14 +104,29 @@ def test_the_paper_features_are_not_invariant():
     assert np.max(np.abs(h1 - h0)) > 1e-6
 
 
-def test_neighbour_sums_with_a_kd_tree_equal_all_pairs(monkeypatch):
+def _scene(kind, rng):
+    n = 700
+    if kind == "spread":           # radii over a factor 20
+        return np.column_stack([rng.uniform(-20, 20, (n, 2)), rng.uniform(0.05, 1.0, n)])
+    if kind == "wall cover":       # a map's cover: many small discs in rows, a few large ones, far from the origin
+        x = np.repeat(np.arange(35) * 0.06, 20) + 5000.0
+        y = np.tile(np.arange(20) * 0.5, 35) - 300.0
+        r = np.where(rng.random(n) < 0.02, 0.5, rng.uniform(0.02, 0.06, n))
+        return np.column_stack([x, y, r])
+    if kind == "stacked":          # every centre the same: one bin, every pair overlapping
+        return np.column_stack([np.zeros((n, 2)), rng.uniform(0.1, 0.3, n)])
+    x = rng.uniform(0, 20, n) + np.where(np.arange(n) < n // 2, 0.0, 1e5)   # two clusters 100 km apart: the bins
+    return np.column_stack([x, rng.uniform(0, 1.0, n), rng.uniform(0.05, 0.3, n)])  # capped at 4096 a side
+
+
+@pytest.mark.parametrize("kind", ["spread", "wall cover", "stacked", "long"])
+def test_neighbour_sums_of_many_discs_equal_all_pairs(monkeypatch, kind):
     from metric_planner_ros.core.metric import features
-    rng = np.random.default_rng(1)
-    obs = np.column_stack([rng.uniform(-20, 20, (700, 2)), rng.uniform(0.05, 1.0, 700)])
-    tree = neighbour_sums(obs)                          # 700 discs: the k-d tree path
+    obs = _scene(kind, np.random.default_rng(1))
+    binned = neighbour_sums(obs)                        # 700 discs: the binned (compiled) path
     monkeypatch.setattr(features, "_BRUTE_FORCE", 10 ** 6)
-    assert np.allclose(tree, neighbour_sums(obs), rtol=1e-12, atol=1e-12)
-    assert np.count_nonzero(tree[:, 0]) > 100           # the sums are not trivially zero
+    assert np.allclose(binned, neighbour_sums(obs), rtol=1e-12, atol=1e-12)
+    assert np.count_nonzero(binned[:, 0]) > 100         # the sums are not trivially zero
 
 
 def test_an_empty_scene_has_the_euclidean_metric():

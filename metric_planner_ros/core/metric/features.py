@@ -1,4 +1,5 @@
-"""Keypoint features: what the Encoder of Alg. 1 reads about each keypoint (one implementation, numpy).
+"""Keypoint features: what the Encoder of Alg. 1 reads about each keypoint (numpy; the neighbour sums of many discs
+compiled).
 
 Both the torch network (``metric.model``) and the compiled Encoder + Router
 (``metric.router_kernel``) take their input from here, so a change of features is made once.
@@ -16,13 +17,17 @@ Two kinds (``ModelConfig.features``), 7 numbers per keypoint, obstacles first, t
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from ..compile import njit
 
 FEAT_DIM = 7
 FEATURE_KINDS = ("absolute", "local")
 GAP_MIN, GAP_REACH = -1.0, 4.0    # gaps in units of the radius: clipped below; no weight beyond GAP_REACH
 LOG_RATIO_CLIP = 3.0
-_BRUTE_FORCE = 512                # up to this many discs all pairs are summed; beyond, a k-d tree finds them
+_BRUTE_FORCE = 512                # up to this many discs all pairs are summed; beyond, uniform bins find them
 
 
 def goal_scale(obstacles) -> float:
@@ -57,10 +62,9 @@ def neighbour_sums(obs: np.ndarray) -> np.ndarray:
     n = len(obs)
     if n < 2:
         return np.zeros((n, 4))
-    if n <= _BRUTE_FORCE:           # every ordered pair: rows k, columns j
-        rows, cols = np.divmod(np.arange(n * n), n)
-    else:
-        rows, cols = _pairs_within_reach(obs)
+    if n > _BRUTE_FORCE:
+        return _binned_neighbour_sums(np.ascontiguousarray(obs, dtype=np.float64))
+    rows, cols = np.divmod(np.arange(n * n), n)     # every ordered pair: rows k, columns j
     r = obs[rows, 2]
     d = np.hypot(obs[cols, 0] - obs[rows, 0], obs[cols, 1] - obs[rows, 1])
     g = np.maximum((d - obs[cols, 2] - r) / r, GAP_MIN)
@@ -69,22 +73,60 @@ def neighbour_sums(obs: np.ndarray) -> np.ndarray:
     return np.stack([np.bincount(rows, weights=v, minlength=n) for v in (w, w * lam, w * w, w * g)], -1)
 
 
-def _pairs_within_reach(obs: np.ndarray):
-    """(k, j) index pairs (k == j included) with |c_j - c_k| < r_k (1 + GAP_REACH) + r_j, i.e. every pair that
-    can carry weight: k-d trees of the discs grouped by radius (within a factor 2), one sparse distance query
-    per pair of groups with that pair's largest reach, so a few large discs do not widen every query."""
-    from scipy.spatial import cKDTree
-    r = obs[:, 2]
-    group = np.floor(np.log2(r / r.min())).astype(np.intp)
-    members = [np.flatnonzero(group == g) for g in np.unique(group)]
-    trees = [cKDTree(obs[m, :2]) for m in members]
-    rows, cols = [], []
-    for mk, tk in zip(members, trees):
-        for mj, tj in zip(members, trees):
-            reach = r[mk].max() * (1.0 + GAP_REACH) + r[mj].max()
-            pairs = tk.sparse_distance_matrix(tj, reach, output_type="ndarray")
-            k, j = mk[pairs["i"]], mj[pairs["j"]]
-            keep = pairs["v"] < r[k] * (1.0 + GAP_REACH) + r[j]
-            rows.append(k[keep])
-            cols.append(j[keep])
-    return np.concatenate(rows), np.concatenate(cols)
+@njit
+def _binned_neighbour_sums(obs):
+    """``neighbour_sums`` of many discs (compiled): the discs in uniform bins of side a median reach, and for each
+    disc k only the discs j of the bins within r_k (1 + GAP_REACH) + max r (every disc that can carry weight:
+    w = 0 once |c_j - c_k| >= r_k (1 + GAP_REACH) + r_j). The same terms as the all-pairs sums (test_equivariance),
+    summed in another order."""
+    n = obs.shape[0]
+    x0, y0, r_max = obs[0, 0], obs[0, 1], obs[0, 2]
+    x1, y1 = x0, y0
+    for i in range(n):
+        x0, x1 = min(x0, obs[i, 0]), max(x1, obs[i, 0])
+        y0, y1 = min(y0, obs[i, 1]), max(y1, obs[i, 1])
+        r_max = max(r_max, obs[i, 2])
+    cell = 2.0 * (1.0 + GAP_REACH) * np.median(obs[:, 2])
+    nbx = min(int((x1 - x0) / cell) + 1, 4096)
+    nby = min(int((y1 - y0) / cell) + 1, 4096)
+    cell = max((x1 - x0) / nbx, (y1 - y0) / nby, 1e-12) * (1.0 + 1e-12)    # at most 4096 bins a side
+    bx = np.minimum(((obs[:, 0] - x0) / cell).astype(np.int64), nbx - 1)
+    by = np.minimum(((obs[:, 1] - y0) / cell).astype(np.int64), nby - 1)
+    ptr = np.zeros(nbx * nby + 1, dtype=np.int64)
+    for i in range(n):
+        ptr[by[i] * nbx + bx[i] + 1] += 1
+    for q in range(nbx * nby):
+        ptr[q + 1] += ptr[q]
+    fill = ptr[:-1].copy()
+    idx = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        q = by[i] * nbx + bx[i]
+        idx[fill[q]] = i
+        fill[q] += 1
+    floor = math.exp(-GAP_REACH)
+    logr = np.log(obs[:, 2])
+    out = np.zeros((n, 4))
+    for k in range(n):
+        xk, yk, rk = obs[k, 0], obs[k, 1], obs[k, 2]
+        span = int((rk * (1.0 + GAP_REACH) + r_max) / cell) + 1
+        s0, s1 = max(bx[k] - span, 0), min(bx[k] + span, nbx - 1)
+        t0, t1 = max(by[k] - span, 0), min(by[k] + span, nby - 1)
+        for t in range(t0, t1 + 1):
+            for q in range(t * nbx + s0, t * nbx + s1 + 1):
+                for e in range(ptr[q], ptr[q + 1]):
+                    j = idx[e]
+                    rj = obs[j, 2]
+                    dx, dy = obs[j, 0] - xk, obs[j, 1] - yk
+                    reach = rk * (1.0 + GAP_REACH) + rj
+                    if j == k or not dx * dx + dy * dy < reach * reach:
+                        continue
+                    g = max((math.sqrt(dx * dx + dy * dy) - rj - rk) / rk, GAP_MIN)
+                    w = max(math.exp(-g) - floor, 0.0)
+                    lam = min(max(logr[j] - logr[k], -LOG_RATIO_CLIP), LOG_RATIO_CLIP)
+                    out[k, 0] += w
+                    out[k, 1] += w * lam
+                    out[k, 2] += w * w
+                    out[k, 3] += w * g
+    return out
+
+
