@@ -48,12 +48,12 @@ from .map_field import MAP_FIELD_CUTOFF, field_for, lattice_field, obstacle_fiel
 from .heuristic import deficits, goal_bound
 from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearance
 from .result import PlanResult, failed
+from .route import ROUTE_EPS, ROUTE_SLACK
 from .smoother import smooth
 
-# the search's block corridor (plan.route): (eps, slack in block diagonals), on maps without costs (with costs the
-# search runs on the whole graph: the blocks know lengths only); eps 0: on long routes eps d widened the corridor by
-# metres (docs/DESIGN.md, "The corridor")
-MAP_CORRIDOR = (0.0, 2.0)
+# the search's block corridor (plan.route's shipped eps and slack), on maps without costs (with costs the search runs
+# on the whole graph: the blocks know lengths only)
+MAP_CORRIDOR = (ROUTE_EPS, ROUTE_SLACK)
 MAP_REFINE_NUDGE = 5e-4      # m: the first retry's guard margin grows by twice the shortfall plus this (_refined)
 MAP_REFINE_RETRY = 0.25      # cells: the last retry's guard margin grows by this (_refined)
 MAP_REFINE_POINTS = 2048     # the smoother's point budget on maps: about one point per graph node of the path

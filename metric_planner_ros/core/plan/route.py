@@ -32,13 +32,14 @@ from .heuristic import gauge_forms
 from .search import _pop_root, _push_or_decrease, low_bit_index
 
 ROUTE_SHIFT = 3             # a block is 2^3 = 8 lattice nodes a side (a power of two: the search shifts, not divides)
-ROUTE_EPS = 0.05            # the corridor: blocks of routes at most this much longer than the shortest route
-ROUTE_SLACK = 3.0           # ... plus this many block diagonals
+# the shipped corridor (map_planner.MAP_CORRIDOR): blocks of routes at most eps longer than the shortest route plus
+# slack block diagonals; eps 0: on long routes eps d widened the corridor by metres (docs/DESIGN.md, "The corridor")
+ROUTE_EPS = 0.0
+ROUTE_SLACK = 2.0
 ROUTE_DETOUR = 1.1          # no corridor when the route is at most this many times the straight distance
-# the 8 neighbouring blocks, by bit: (d col, d row); _DIR_OF[(d row + 1) * 3 + d col + 1] is the bit
-_DIRS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], dtype=np.int64)
+# the block moves, (d col, d row): the 8 neighbouring blocks (bit d of a block's joins is _MOVES[d]), then the 8
+# knight's moves; _DIR_OF[(d row + 1) * 3 + d col + 1] is the bit of a neighbour
 _DIR_OF = np.array([5, 6, 7, 4, -1, 0, 3, 2, 1], dtype=np.int64)
-# the block moves: the 8 neighbours (as _DIRS), then the 8 knight's moves
 _MOVES = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1),
                    (2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1)], dtype=np.int64)
 
@@ -46,7 +47,7 @@ _MOVES = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), 
 @functools.lru_cache(maxsize=8)
 def _crossings(offsets: tuple, B: int) -> tuple[np.ndarray, np.ndarray]:
     """Per position (row, column) inside a block: the mask of the offsets (dj, di) whose far end lies in another
-    block, and per (position, offset) that block's direction bit (``_DIRS``); cached (a few per process, read
+    block, and per (position, offset) that block's direction bit (``_MOVES[:8]``); cached (a few per process, read
     only)."""
     mask = np.zeros(B * B, dtype=np.uint32)
     dirs = np.zeros((B * B, len(offsets)), dtype=np.uint8)

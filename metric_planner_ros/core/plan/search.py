@@ -100,7 +100,7 @@ def _relax(u, v, nd, N0, nx, hx, hy, tx, ty, scale, target, xpos, dist, pred, hk
 @njit
 def _pop_root(heap, hkey, pos, size):
     """Move heap[size] (the last item) to the root and sift it down; returns the heap size. ``hkey[i]`` is the key
-    of the node in slot i (kept beside the heap: a sift compares contiguous keys, not keys scattered per node)."""
+    of the node in slot i (kept beside the heap, so a search needs no key per node: only the slots it reaches)."""
     v = heap[size]
     dv = hkey[size]
     i = 0
