@@ -16,20 +16,27 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..compile import njit
+from ..compile import njit, njit_fast
 from .composer_kernel import SceneTables
+from .fexp import fexp
 from .features import goal_scale, keypoint_features
 from .model import AMP_LOG_MAX, AMP_SOFTNESS, GOAL_RANGE_MAX, GOAL_REACH
+
+
+@njit_fast
+def _bias_silu(y, b, silu):
+    """y += b row by row, then SiLU when ``silu``, in place (``fexp``: vectorised, a few ulps)."""
+    for i in range(y.shape[0]):
+        for j in range(y.shape[1]):
+            v = y[i, j] + b[j]
+            y[i, j] = v / (1.0 + fexp(-v)) if silu else v
 
 
 @njit
 def _dense(x, w, b, silu):
     """x @ w.T + b, then SiLU when ``silu``."""
     y = x @ w.T
-    for i in range(y.shape[0]):
-        for j in range(y.shape[1]):
-            v = y[i, j] + b[j]
-            y[i, j] = v / (1.0 + math.exp(-v)) if silu else v
+    _bias_silu(y, b, silu)
     return y
 
 
