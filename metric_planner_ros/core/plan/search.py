@@ -97,21 +97,28 @@ def _relax(u, v, nd, N0, nx, hx, hy, tx, ty, scale, target, xpos, dist, pred, hk
     return size
 
 
+ARITY = 4       # children per heap slot: half the levels of a binary heap, the 4 keys of a slot's children side by side
+
+
 @njit
 def _pop_root(heap, hkey, pos, size):
-    """Move heap[size] (the last item) to the root and sift it down; returns the heap size. ``hkey[i]`` is the key
-    of the node in slot i (kept beside the heap, so a search needs no key per node: only the slots it reaches)."""
+    """Move heap[size] (the last item) to the root and sift it down; returns the heap size. The heap is 4-ary (the
+    children of slot i are 4i+1..4i+4): a search's pops and pushes cost ~25 % less than on a binary heap
+    (docs/DESIGN.md). ``hkey[i]`` is the key of the node in slot i (kept beside the heap, so a search needs no key
+    per node: only the slots it reaches)."""
     v = heap[size]
     dv = hkey[size]
     i = 0
     c = 1
     while c < size:
-        if c + 1 < size and hkey[c + 1] < hkey[c]:
-            c += 1
-        if not hkey[c] < dv:
+        best, bk = c, hkey[c]
+        for j in range(c + 1, min(c + ARITY, size)):
+            if hkey[j] < bk:
+                best, bk = j, hkey[j]
+        if not bk < dv:
             break
-        i = _move(heap, hkey, pos, c, i)
-        c = 2 * i + 1
+        i = _move(heap, hkey, pos, best, i)
+        c = ARITY * i + 1
     _place(heap, hkey, pos, v, dv, i)
     return size
 
@@ -123,8 +130,8 @@ def _push_or_decrease(heap, hkey, pos, v, nd, size):
     if i < 0:
         i = size
         size += 1
-    while i > 0 and hkey[(i - 1) // 2] > nd:
-        i = _move(heap, hkey, pos, (i - 1) // 2, i)
+    while i > 0 and hkey[(i - 1) // ARITY] > nd:
+        i = _move(heap, hkey, pos, (i - 1) // ARITY, i)
     _place(heap, hkey, pos, v, nd, i)
     return size
 
