@@ -217,18 +217,16 @@ def _multiresolution(fine, clear, far, mx, my, dj, di, D, out, a0, a1, b0, b1):
         for b in range(c0, c1):
             u = a * mx + b
             near[(a - r0) * w + b - c0] = fine[u] != 0 and not clear[u] > far
-    keep = near.copy()
-    for a in range(max(a0 - 2, 0), min(a1 + 2, my)):
-        for b in range(max(b0 - 2, 0), min(b1 + 2, mx)):
-            u = a * mx + b
-            i = (a - r0) * w + b - c0
-            if near[i] or fine[u] == 0:
+    keep = near.copy()               # and the interface: far nodes with a fine edge to a near one, found from the
+    k0, k1, l0, l1 = max(a0 - 2, 0), min(a1 + 2, my), max(b0 - 2, 0), min(b1 + 2, mx)    # near ends (fewer)
+    for va in range(r0, r1):
+        for vb in range(c0, c1):
+            if not near[(va - r0) * w + vb - c0]:
                 continue
-            for k in range(D):
-                if fine[u] & (np.uint32(1) << np.uint32(k)):
-                    if near[(a + di[k] - r0) * w + b + dj[k] - c0]:
-                        keep[i] = True               # the interface
-                        break
+            for k in range(D):                   # u = v - offset k, whose edge k would end at v
+                a, b = va - di[k], vb - dj[k]
+                if k0 <= a < k1 and l0 <= b < l1 and fine[a * mx + b] & (np.uint32(1) << np.uint32(k)):
+                    keep[(a - r0) * w + b - c0] = True
     for a in range(a0, a1):
         for b in range(b0, b1):
             u = a * mx + b
@@ -236,12 +234,14 @@ def _multiresolution(fine, clear, far, mx, my, dj, di, D, out, a0, a1, b0, b1):
             res = np.uint32(0)
             if f != 0:
                 i = (a - r0) * w + b - c0
-                coarse = a % 2 == 0 and b % 2 == 0 and clear[u] > far
-                for k in range(D):
-                    if f & (np.uint32(1) << np.uint32(k)):
-                        if keep[i] or keep[(a + di[k] - r0) * w + b + dj[k] - c0]:
+                if keep[i]:
+                    res = f
+                else:
+                    for k in range(D):
+                        if f & (np.uint32(1) << np.uint32(k)) and keep[(a + di[k] - r0) * w + b + dj[k] - c0]:
                             res |= np.uint32(1) << np.uint32(k)
-                    if coarse:
+                if a % 2 == 0 and b % 2 == 0 and clear[u] > far:
+                    for k in range(D):
                         ta, tb = a + 2 * di[k], b + 2 * dj[k]
                         if 0 <= ta < my and 0 <= tb < mx and clear[ta * mx + tb] > far and fine[ta * mx + tb] != 0:
                             res |= np.uint32(1) << np.uint32(D + k)
@@ -253,7 +253,6 @@ def _components(bits, mx, my, step):
     P = mx * my
     label = np.full(P, -1, dtype=np.int32)
     stack = np.empty(P, dtype=np.int64)
-    D = step.shape[0]
     c = 0
     for s in range(P):
         if label[s] >= 0:
@@ -267,14 +266,15 @@ def _components(bits, mx, my, step):
         while top > 0:
             top -= 1
             u = stack[top]
-            b = bits[u]
-            for k in range(D):
-                if b & (np.uint32(1) << np.uint32(k)):
-                    v = u + step[k]
-                    if label[v] < 0:
-                        label[v] = c
-                        stack[top] = v
-                        top += 1
+            b = np.uint64(bits[u])
+            while b:                                 # the set bits only (as the search)
+                low = b & (~b + np.uint64(1))
+                v = u + step[low_bit_index(low)]
+                b ^= low
+                if label[v] < 0:
+                    label[v] = c
+                    stack[top] = v
+                    top += 1
         c += 1
     return label
 
