@@ -266,6 +266,7 @@ class SceneTables:
         self.K = len(keypoints)
         self._by_dtype: dict = {}
         self._bins: dict = {}
+        self._parent: SceneTables | None = None     # ``with_goal``'s source, whose arrays are shared
 
     def supports(self, cutoff_log: float):
         """(r2, g2) per keypoint: the squared distance from the keypoint (r2) and from the goal (g2) beyond
@@ -287,6 +288,7 @@ class SceneTables:
         keypoints[-1] = goal
         out = SceneTables(self.wg, self.wo, self.hp, self.cg, self.co, self.blend, keypoints,
                           np.asarray(goal, float), self.reach)
+        out._parent = self._parent or self
         if self.K and np.array_equal(self.cg[-1], self.co[-1]):
             out._bins = self._bins
         return out
@@ -340,6 +342,11 @@ class SceneTables:
         the same centre (the goal) and scale (r̂): one kernel with weight wg + wo, its keypoint-centred
         term off (so no normals are computed for it)."""
         key = np.dtype(dtype).str
+        if key not in self._by_dtype and self._parent is not None:   # ``with_goal``: only the goal's position moved
+            _, _, _, _, *rest = self._parent.arrays(dtype)
+            c = lambda a: np.ascontiguousarray(a, dtype=dtype)
+            self._by_dtype[key] = (c(self.keypoints[:, 0]), c(self.keypoints[:, 1]), dtype(self.goal[0]),
+                                   dtype(self.goal[1]), *rest)
         if key not in self._by_dtype:
             c = lambda a: np.ascontiguousarray(a, dtype=dtype)
             wg, wo = self.wg.copy(), self.wo.copy()

@@ -211,8 +211,7 @@ class MetricField:
         q, d = path_samples(np.ascontiguousarray(path, dtype=np.float64), float(step))
         many = tables.K > 8
         block = 64 if many else len(q)
-        ranges = [(i, min(i + block, len(q))) for i in range(0, len(q), block)]
-        h = compose_rows(tables, q, np.float64, ranges=ranges, cutoff=cutoff if many else 0.0)
+        h = compose_rows(tables, q, np.float64, cutoff=cutoff if many else 0.0, block=max(block, 1))
         w = np.zeros(0) if rho is None else np.ascontiguousarray(rho(q), dtype=np.float64)
         return float(metric_length(h, d, self.h_max, w))
 
