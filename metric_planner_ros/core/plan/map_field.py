@@ -13,10 +13,11 @@ import math
 
 import numpy as np
 
+from ..compile import njit
 from ..metric.composer_kernel import SceneTables, compose_rows
 from ..metric.expsym_kernel import lattice_metric
 from ..metric.field import FIELD_CUTOFF, TILE
-from .heuristic import sqrt_lambda_mins
+from .heuristic import sqrt_lambda_min
 from .lattice import Lattice
 
 if TYPE_CHECKING:                     # the prepared map is map_planner's, which imports this module
@@ -88,7 +89,7 @@ class GoalTerm:
     def __init__(self, planner, prep: PreparedMap, tab: SceneTables):
         lat = prep.lattice
         perm = lat.tile_order(True, TILE)[0]
-        self.prep, self.saved = prep, []
+        self.prep, self.saved = prep, ()
         goal = tab.goal
         reach = tab.reach if tab.reach > 0 else math.inf
         lo, hi = prep.tile_box
@@ -108,20 +109,58 @@ class GoalTerm:
         idx = perm[sel]
         hc_goal, live_goal = compose_rows(g_tab, lat.half_points[idx], np.float32, ranges=sub_ranges,
                                           cutoff=FIELD_CUTOFF, return_live=True)
-        self.saved = [(a, idx, a[idx].copy()) for a in (prep.h, *prep.g)]
-        h, g = np.empty((len(sel), 3)), (np.empty(len(sel)), np.empty(len(sel)), np.empty(len(sel)))
-        h_min = lattice_metric(np.ascontiguousarray(prep.hc[:, sel] + hc_goal), np.arange(len(sel)),
-                               planner.field.h_max, h, *g, sub[:-1].astype(np.int64), sub[1:].astype(np.int64),
-                               prep.live[tiles] | live_goal)
-        prep.h[idx], prep.g[0][idx], prep.g[1][idx], prep.g[2][idx] = h, *g
+        n = len(sel)
+        h, g = np.empty((n, 3)), (np.empty(n), np.empty(n), np.empty(n))
+        _add_rows(prep.hc, sel, hc_goal)                 # hc_goal += the obstacles' rows there
+        h_min = lattice_metric(hc_goal, np.arange(n), planner.field.h_max, h, *g, sub[:-1].astype(np.int64),
+                               sub[1:].astype(np.int64), prep.live[tiles] | live_goal)
+        self.saved = (idx, np.empty((n, 6)))
+        pts, s_win = np.empty((n, 2)), np.empty(n)
+        k = _swap_in(idx, h, *g, prep.h, *prep.g, self.saved[1], prep.usable, lat.half_points, pts, s_win)
         self.lambda_min = min(prep.lambda_min, math.exp(h_min) * (1.0 - 1e-9))
-        ok = prep.usable[idx]
-        self.window = (lat.half_points[idx[ok]], sqrt_lambda_mins(g[0][ok], g[1][ok], g[2][ok]))
+        self.window = (pts[:k], s_win[:k])
 
     def restore(self) -> None:
-        for arr, idx, old in reversed(self.saved):
-            arr[idx] = old
-        self.saved = []
+        if self.saved:
+            _swap_out(*self.saved, self.prep.h, *self.prep.g)
+        self.saved = ()
+
+
+@njit
+def _add_rows(hc, sel, out):
+    """out (3, n) += hc[:, sel] (float32)."""
+    for i in range(sel.shape[0]):
+        j = sel[i]
+        out[0, i] += hc[0, j]
+        out[1, i] += hc[1, j]
+        out[2, i] += hc[2, j]
+
+
+@njit
+def _swap_in(idx, h_new, gxx_new, gxy_new, gyy_new, h, gxx, gxy, gyy, saved, usable, points, pts, s_win):
+    """Write the goal window's H and G at the lattice points ``idx``, keeping the old values in ``saved`` (n, 6);
+    the usable ones' points and sqrt λ_min go to ``pts`` and ``s_win`` (their count is returned)."""
+    k = 0
+    for i in range(idx.shape[0]):
+        j = idx[i]
+        saved[i, 0], saved[i, 1], saved[i, 2] = h[j, 0], h[j, 1], h[j, 2]
+        saved[i, 3], saved[i, 4], saved[i, 5] = gxx[j], gxy[j], gyy[j]
+        h[j, 0], h[j, 1], h[j, 2] = h_new[i, 0], h_new[i, 1], h_new[i, 2]
+        gxx[j], gxy[j], gyy[j] = gxx_new[i], gxy_new[i], gyy_new[i]
+        if usable[j]:
+            pts[k, 0], pts[k, 1] = points[j, 0], points[j, 1]
+            s_win[k] = sqrt_lambda_min(gxx_new[i], gxy_new[i], gyy_new[i])
+            k += 1
+    return k
+
+
+@njit
+def _swap_out(idx, saved, h, gxx, gxy, gyy):
+    """Undo ``_swap_in``."""
+    for i in range(idx.shape[0] - 1, -1, -1):
+        j = idx[i]
+        h[j, 0], h[j, 1], h[j, 2] = saved[i, 0], saved[i, 1], saved[i, 2]
+        gxx[j], gxy[j], gyy[j] = saved[i, 3], saved[i, 4], saved[i, 5]
 
 
 def field_for(planner, prep: PreparedMap, goal: np.ndarray):
