@@ -59,6 +59,16 @@ def lattice_gauge(dx, dy, p, q):
     return np.max(ax * p + ay * q, axis=-1)
 
 
+@njit
+def gauge_at(ax, ay, p, q):
+    """``lattice_gauge`` of one displacement with |dx|, |dy| = ax, ay, compiled (``map_graph._astar`` unrolls the
+    same four forms)."""
+    h = 0.0
+    for f in range(p.shape[0]):
+        h = max(h, p[f] * ax + q[f] * ay)
+    return h
+
+
 # ---------------------------------------------------------------------------- the bound's scale
 # sqrt(λ_out) candidates: where G's smallest eigenvalue is below a candidate, the bound pays the deficit instead
 SQRT_LAMBDA_CANDIDATES = np.array([0.95, 0.97, 0.98, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9998, 0.9999, 1.0])
@@ -118,17 +128,13 @@ def goal_bound(start, goal, graph, s_min: float, deficit_sums=None, window=None)
     best = (s_min, s_min, 0.0, 0.0)
     if deficit_sums is None:
         return best
-    pts, s_win = window if window is not None else (np.zeros((0, 2)), np.zeros(0))
-    D_win = lattice_gauge(pts[:, 0] - goal[0], pts[:, 1] - goal[1], *forms)
     c = SQRT_LAMBDA_CANDIDATES
     b = graph.e_node * np.asarray(deficit_sums, float)
-    if len(s_win):                   # per candidate: the window's nodes below it are the first `below` by s
-        order = np.argsort(s_win)
-        below = np.searchsorted(s_win[order], c, side="left")
-        reach = np.maximum.accumulate(D_win[order])
-        low = below > 0
-        r = np.where(low, reach[np.maximum(below - 1, 0)] + graph.e_max, 0.0)
-        s_in = np.where(low, np.minimum(c, s_win[order[0]]), c)
+    if window is not None and len(window[1]):      # per candidate: the farthest window node below it, and the least
+        reach, s_low = _window_reach(window[0], window[1], float(goal[0]), float(goal[1]), *forms, c)
+        low = reach >= 0
+        r = np.where(low, reach + graph.e_max, 0.0)
+        s_in = np.where(low, np.minimum(c, s_low), c)
     else:
         r, s_in = np.zeros(len(c)), c
     h = c * D_s - (c - s_in) * np.minimum(D_s, 2.0 * r) - b
@@ -136,3 +142,20 @@ def goal_bound(start, goal, graph, s_min: float, deficit_sums=None, window=None)
     if h[k] > s_min * D_s:
         best = (float(c[k]), float(s_in[k]), float(r[k]), float(b[k]))
     return best
+
+
+@njit
+def _window_reach(pts, s_win, gx, gy, p, q, cands):
+    """Per candidate c (ascending): the largest gauge distance from (gx, gy) of the window nodes with sqrt λ_min
+    below c (-1 when there is none), and the least sqrt λ_min of the window."""
+    reach = np.full(cands.shape[0], -1.0)
+    s_low = np.inf
+    for i in range(pts.shape[0]):
+        s = s_win[i]
+        s_low = min(s_low, s)
+        D = gauge_at(abs(pts[i, 0] - gx), abs(pts[i, 1] - gy), p, q)
+        for k in range(cands.shape[0] - 1, -1, -1):
+            if cands[k] <= s:
+                break
+            reach[k] = max(reach[k], D)
+    return reach, s_low

@@ -282,14 +282,14 @@ def _smoother_field(prep: PreparedMap, h: np.ndarray, grid_path: np.ndarray, rea
     field), the smoother gets a window round the path with that median subtracted."""
     lat = prep.lattice
     xmin, _, ymin, _ = lat.bounds
-    cj = np.clip(np.rint((grid_path[:, 0] - xmin) / lat.hx).astype(np.intp), 0, lat.nx - 1)
-    ci = np.clip(np.rint((grid_path[:, 1] - ymin) / lat.hy).astype(np.intp), 0, lat.ny - 1)
     hj = np.clip(np.rint((grid_path[:, 0] - xmin) / (0.5 * lat.hx)).astype(np.intp), 0, lat.mx - 1)
     hi = np.clip(np.rint((grid_path[:, 1] - ymin) / (0.5 * lat.hy)).astype(np.intp), 0, lat.my - 1)
     half = hi * lat.mx + hj
     c = float(np.median(0.5 * (h[half, 0] + h[half, 2])))
     if abs(c) <= 1.0:
         return lat, h, prep.clear, prep.lnrho
+    cj = np.clip(np.rint((grid_path[:, 0] - xmin) / lat.hx).astype(np.intp), 0, lat.nx - 1)
+    ci = np.clip(np.rint((grid_path[:, 1] - ymin) / lat.hy).astype(np.intp), 0, lat.ny - 1)
     pad = int(math.ceil(reach / min(lat.hx, lat.hy))) + 2
     c0, c1 = max(0, int(cj.min()) - pad), min(lat.nx - 1, int(cj.max()) + pad)
     r0, r1 = max(0, int(ci.min()) - pad), min(lat.ny - 1, int(ci.max()) + pad)

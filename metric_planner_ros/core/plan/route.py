@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from ..compile import njit
-from .heuristic import gauge_forms
+from .heuristic import gauge_at, gauge_forms
 from .search import _pop_root, _push_or_decrease, low_bit_index
 
 ROUTE_SHIFT = 3             # a block is 2^3 = 8 lattice nodes a side (a power of two: the search shifts, not divides)
@@ -173,11 +173,7 @@ def _block_search(moves, nbx, nby, root, other, eps, extra, detour, wx, wy, gp, 
 
 @njit
 def _block_gauge(c, r, oc, orow, wx, wy, gp, gq):
-    ax, ay = abs(c - oc) * wx, abs(r - orow) * wy
-    h = 0.0
-    for f in range(gp.shape[0]):
-        h = max(h, gp[f] * ax + gq[f] * ay)
-    return h
+    return gauge_at(abs(c - oc) * wx, abs(r - orow) * wy, gp, gq)
 
 
 _EVERY_BLOCK = np.zeros(0, dtype=np.bool_)
