@@ -267,6 +267,7 @@ class SceneTables:
         self._by_dtype: dict = {}
         self._bins: dict = {}
         self._parent: SceneTables | None = None     # ``with_goal``'s source, whose arrays are shared
+        self._goal_row: SceneTables | None = None   # ``goal_row``'s, cached on the source
 
     def supports(self, cutoff_log: float):
         """(r2, g2) per keypoint: the squared distance from the keypoint (r2) and from the goal (g2) beyond
@@ -292,6 +293,15 @@ class SceneTables:
         if self.K and np.array_equal(self.cg[-1], self.co[-1]):
             out._bins = self._bins
         return out
+
+    def goal_row(self) -> "SceneTables":
+        """The goal keypoint's tables alone, at this scene's goal (made once per source of ``with_goal``, whose
+        arrays its moved copies share)."""
+        src = self._parent or self
+        if src._goal_row is None:
+            src._goal_row = SceneTables(src.wg[-1:], src.wo[-1:], src.hp[-1:], src.cg[-1:], src.co[-1:],
+                                        src.blend[-1:], src.keypoints[-1:], src.goal, src.reach)
+        return src._goal_row.with_goal(self.goal)
 
     def changed_keypoints(self, other: "SceneTables") -> np.ndarray | None:
         """Indices of the keypoints whose position or tables differ from ``other``'s (same keypoint count,

@@ -93,8 +93,7 @@ class GoalTerm:
         goal = tab.goal
         reach = tab.reach if tab.reach > 0 else math.inf
         lo, hi = prep.tile_box
-        d = np.hypot(*np.maximum(np.maximum(lo - goal, goal - hi), 0.0).T)
-        tiles = np.flatnonzero(d < reach)
+        tiles = _tiles_within(lo, hi, float(goal[0]), float(goal[1]), reach)
         self.lambda_min = prep.lambda_min
         self.window = None               # (points, sqrt λ_min) of the usable nodes the term changed
         if not len(tiles):
@@ -104,10 +103,8 @@ class GoalTerm:
         sel = np.arange(int(sizes.sum())) + np.repeat(lo_t - np.cumsum(sizes) + sizes, sizes)   # the tiles' points
         sub = np.concatenate([[0], np.cumsum(sizes)])
         sub_ranges = list(zip(sub[:-1], sub[1:]))
-        g_tab = SceneTables(tab.wg[-1:], tab.wo[-1:], tab.hp[-1:], tab.cg[-1:], tab.co[-1:], tab.blend[-1:],
-                            tab.keypoints[-1:], goal, tab.reach)
         idx = perm[sel]
-        hc_goal, live_goal = compose_rows(g_tab, lat.half_points[idx], np.float32, ranges=sub_ranges,
+        hc_goal, live_goal = compose_rows(tab.goal_row(), lat.half_points[idx], np.float32, ranges=sub_ranges,
                                           cutoff=FIELD_CUTOFF, return_live=True)
         n = len(sel)
         h, g = np.empty((n, 3)), (np.empty(n), np.empty(n), np.empty(n))
@@ -124,6 +121,20 @@ class GoalTerm:
         if self.saved:
             _swap_out(*self.saved, self.prep.h, *self.prep.g)
         self.saved = ()
+
+
+@njit
+def _tiles_within(lo, hi, gx, gy, reach):
+    """The tiles whose box [lo, hi] comes closer to (gx, gy) than ``reach``."""
+    out = np.empty(lo.shape[0], dtype=np.int64)
+    n = 0
+    for t in range(lo.shape[0]):
+        dx = max(max(lo[t, 0] - gx, gx - hi[t, 0]), 0.0)
+        dy = max(max(lo[t, 1] - gy, gy - hi[t, 1]), 0.0)
+        if math.hypot(dx, dy) < reach:
+            out[n] = t
+            n += 1
+    return out[:n]
 
 
 @njit
