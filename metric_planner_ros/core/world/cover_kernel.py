@@ -104,9 +104,14 @@ def _tile_centres(ur, uc, ru, a, sy, sx, rad, H, W):
     tgc = np.empty(nt, np.int64)
     tmax = np.full(nt, -np.inf)
     kv = np.empty(n)
+    row_of, col_of = np.empty(H, np.int64), np.empty(W, np.int64)   # a cell's tile row / column (no division per cell)
+    for y in range(H):
+        row_of[y] = (y - sy + a) // a - 1                              # >= -1: non-negative operands
+    for x in range(W):
+        col_of[x] = (x - sx + a) // a - 1
     for k in range(n):
         y, x = ur[k], uc[k]
-        ttr, ttc = (y - sy + a) // a - 1, (x - sx + a) // a - 1      # >= -1: non-negative operands
+        ttr, ttc = row_of[y], col_of[x]
         t = (ttr + 1) * ntc + (ttc + 1)
         tid[k] = t
         if tgr[t] < 0:                                                # centre cell of the clipped tile
@@ -220,6 +225,7 @@ def _cover(blocked, rad, H, W, levels, reach):
     credits of every disc of every pass, in pass order (credit 0: the disc covered nothing first)."""
     covered = np.zeros(H * W, np.uint8)
     U = np.flatnonzero(blocked)
+    ur, uc = U // W, U % W                   # filtered with U below (no division per pass)
     pending = np.empty(U.size, np.int64)
     out_c = [np.empty(0, np.int64)]
     out_k = [np.empty(0)]
@@ -231,7 +237,6 @@ def _cover(blocked, rad, H, W, levels, reach):
                 break
             sy = h if s == 1 or s == 3 else 0
             sx = h if s == 1 or s == 2 else 0
-            ur, uc = U // W, U % W
             if a == 1:
                 centres = _best_centres(ur, uc, rad, H, W, reach)
             else:
@@ -243,7 +248,7 @@ def _cover(blocked, rad, H, W, levels, reach):
             keep = np.empty(U.size, np.bool_)
             for k in range(U.size):
                 keep[k] = covered[U[k]] == 0
-            U = U[keep]
+            U, ur, uc = U[keep], ur[keep], uc[keep]
     n = 0
     for c in out_c:
         n += c.size
