@@ -472,3 +472,23 @@ class MapGraph:
             if len(chain):
                 break
         return float(cost), total, chain
+
+
+@njit
+def nodes_near(px, py, xmin, ymin, sx, sy, rad, mx, my, usable, bits, points):
+    """The usable nodes with edges among the half-lattice points (spacings sx, sy from xmin, ymin) within the
+    box of half-width ``rad`` (plus a point) round (px, py), nearest first (ties in lattice order)."""
+    c0, c1 = max(0, int((px - rad - xmin) // sx)), min(mx, int((px + rad - xmin) // sx) + 2)
+    r0, r1 = max(0, int((py - rad - ymin) // sy)), min(my, int((py + rad - ymin) // sy) + 2)
+    nodes = np.empty(max(r1 - r0, 0) * max(c1 - c0, 0), dtype=np.int64)
+    n = 0
+    for a in range(r0, r1):
+        for b in range(c0, c1):
+            u = a * mx + b
+            if usable[u] and bits[u] != 0:
+                nodes[n] = u
+                n += 1
+    d = np.empty(n)
+    for i in range(n):
+        d[i] = math.hypot(points[nodes[i], 0] - px, points[nodes[i], 1] - py)
+    return nodes[:n][np.argsort(d, kind="mergesort")]

@@ -46,10 +46,10 @@ from .map_collision import polyline_clearance as grid_polyline_clearance
 from .map_costs import conformal, map_costs, rho_at
 from .map_field import MAP_FIELD_CUTOFF, field_for, lattice_field, obstacle_field
 from .heuristic import deficits, goal_bound
-from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearance
+from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearance, nodes_near
 from .result import PlanResult, failed
 from .route import ROUTE_EPS, ROUTE_SLACK
-from .smoother import smooth
+from .smoother import iso_median, smooth
 
 # the search's block corridor (plan.route's shipped eps and slack), on maps without costs (with costs the search runs
 # on the whole graph: the blocks know lengths only)
@@ -241,13 +241,8 @@ def _entry_candidates(prep: PreparedMap, p: np.ndarray) -> tuple[np.ndarray, np.
     lat = prep.lattice
     xmin, _, ymin, _ = lat.bounds
     sx, sy = 0.5 * lat.hx, 0.5 * lat.hy
-    rad = ENTRY_SPACINGS * max(sx, sy)
-    cols = np.arange(max(0, int((p[0] - rad - xmin) // sx)), min(lat.mx, int((p[0] + rad - xmin) // sx) + 2))
-    rows = np.arange(max(0, int((p[1] - rad - ymin) // sy)), min(lat.my, int((p[1] + rad - ymin) // sy) + 2))
-    nodes = (rows[:, None] * lat.mx + cols[None]).ravel()
-    nodes = nodes[prep.usable[nodes] & (prep.graph.bits[nodes] != 0)]
-    q = lat.half_points[nodes]
-    nodes = nodes[np.argsort(np.hypot(*(q - p).T), kind="stable")]
+    nodes = nodes_near(float(p[0]), float(p[1]), float(xmin), float(ymin), sx, sy, ENTRY_SPACINGS * max(sx, sy),
+                       lat.mx, lat.my, prep.usable, prep.graph.bits, lat.half_points)
     return nodes, prep.graph.components[nodes]
 
 
@@ -282,10 +277,7 @@ def _smoother_field(prep: PreparedMap, h: np.ndarray, grid_path: np.ndarray, rea
     field), the smoother gets a window round the path with that median subtracted."""
     lat = prep.lattice
     xmin, _, ymin, _ = lat.bounds
-    hj = np.clip(np.rint((grid_path[:, 0] - xmin) / (0.5 * lat.hx)).astype(np.intp), 0, lat.mx - 1)
-    hi = np.clip(np.rint((grid_path[:, 1] - ymin) / (0.5 * lat.hy)).astype(np.intp), 0, lat.my - 1)
-    half = hi * lat.mx + hj
-    c = float(np.median(0.5 * (h[half, 0] + h[half, 2])))
+    c = iso_median(h, grid_path, float(xmin), float(ymin), 0.5 * lat.hx, 0.5 * lat.hy, lat.mx, lat.my)
     if abs(c) <= 1.0:
         return lat, h, prep.clear, prep.lnrho
     cj = np.clip(np.rint((grid_path[:, 0] - xmin) / lat.hx).astype(np.intp), 0, lat.nx - 1)

@@ -301,6 +301,18 @@ def refine_lbfgs(x0, a, b, h, lo0, lo1, sc0, sc1, mx, my, cx, cy, rad, dist, dra
     return x, f, nfev
 
 
+@njit
+def iso_median(h, path, xmin, ymin, sx, sy, mx, my):
+    """The median over a path's points of H's isotropic part (h[:, 0] + h[:, 2]) / 2 at the nearest of the
+    lattice points (spacings sx, sy from xmin, ymin; mx x my of them)."""
+    v = np.empty(path.shape[0])
+    for i in range(path.shape[0]):
+        j = min(max(int(np.rint((path[i, 0] - xmin) / sx)), 0), mx - 1)
+        k = min(max(int(np.rint((path[i, 1] - ymin) / sy)), 0), my - 1)
+        v[i] = 0.5 * (h[k * mx + j, 0] + h[k * mx + j, 2])
+    return np.median(v)
+
+
 def path_objective(lat: Lattice, h_half: torch.Tensor, p: torch.Tensor, centres: torch.Tensor,
                    radii: torch.Tensor, dist: torch.Tensor | None = None, drad: float = 0.0,
                    lnrho: torch.Tensor | None = None, bend: float = 0.0) -> torch.Tensor:
