@@ -258,7 +258,8 @@ def render(res: dict) -> str:
     L += ["", f"For scale, Nav2's published figures (other hardware, not measured here; {NAV2}): on a large map a "
           "roughly 75 m path takes NavFn about 146 ms and Smac 2D A* about 243 ms.", "",
           "The node's resident memory on a 2000 × 2000 map (`python -m bench.map_memory`) is in docs/RELIABILITY.md, "
-          "\"Maps\": about 1.13 GiB after the preparation and after 20 plans (1160 and 1163 MiB, 2026-12-22 12:55).", ""]
+          "\"Maps\": about 1.13 GiB after the preparation and after 20 plans (1160 and 1163 MiB, "
+          "2026-12-22 12:55).", ""]
     return "\n".join(L)
 
 

@@ -16,8 +16,8 @@ Both cache the machine code on disk (numba's cache: ``__pycache__`` beside the s
 later starts load it. numba keys a cached kernel by its own file's time stamp only, so a kernel
 that calls one of another file (the map A* calls the search heap's) would keep running the old
 callee after that file changed (a ``git pull``); ``drop_stale_kernels`` drops every cached kernel
-of the package when any of its sources changed. numba is a requirement of the planner (``requirements.txt`` pins it); the
-network itself (``metric.model``, training) needs only torch.
+of the package when any of its sources changed. numba is a requirement of the planner
+(``requirements.txt`` pins it); the network itself (``metric.model``, training) needs only torch.
 """
 from __future__ import annotations
 

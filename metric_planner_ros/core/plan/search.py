@@ -1,4 +1,4 @@
-"""Shortest paths on the dense grid graph: compiled Dijkstra and A*, on one indexed binary heap.
+"""Shortest paths on the dense grid graph: compiled Dijkstra and A*, on one indexed 4-ary heap.
 
 G = exp(H) may have eigenvalues < 1, so the plain Euclidean A* heuristic is not admissible. Every edge
 cost (Simpson's rule of sqrt(δᵀGδ), ``plan.graph``) is at least sqrt(λ_min)·|δ| with λ_min the
