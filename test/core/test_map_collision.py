@@ -48,6 +48,28 @@ def test_clearance_equals_grid_geometry(seed):
 
 
 @pytest.mark.parametrize("seed", range(4))
+def test_piece_within_is_the_piece_distance_thresholded(seed):
+    """The graph's edge test (``_piece_within``: one box, an early exit, a centre prefilter) decides exactly as
+    the exact distance does, on short and long segments, ends on cell corners, radii round the distances met."""
+    from metric_planner_ros.core.plan.map_collision import _piece_distance, _piece_within
+    rng = np.random.default_rng(seed)
+    g, res, origin, lo, hi = random_geometry(rng)
+    bnd = g.boundary
+    hits = misses = 0
+    for _ in range(400):
+        a = rng.uniform(lo, hi)
+        b = a + rng.normal(0.0, rng.choice([0.5, 2.0, 6.0]) * res, 2)
+        if rng.random() < 0.3:
+            a, b = (np.array(origin) + np.round((q - np.array(origin)) / res * 2) / 2 * res for q in (a, b))
+        d = _piece_distance(bnd, res, origin[0], origin[1], a[0], a[1], b[0], b[1], np.inf)
+        for r in (0.0, d, d * (1 + 1e-12), max(d - 1e-12, 0.0), rng.uniform(0, 6 * res), 0.22):
+            got = _piece_within(bnd, res, origin[0], origin[1], a[0], a[1], b[0], b[1], r)
+            assert got == (d <= r), (a, b, r, d)
+            hits, misses = hits + got, misses + (not got)
+    assert hits > 100 and misses > 100
+
+
+@pytest.mark.parametrize("seed", range(4))
 def test_points_within_is_each_points_clearance_at_most_zero(seed):
     rng = np.random.default_rng(seed)
     g, res, origin, lo, hi = random_geometry(rng)

@@ -214,6 +214,33 @@ def _piece_distance(boundary, res, ox, oy, ax, ay, bx, by, limit):
 
 
 @njit
+def _piece_within(boundary, res, ox, oy, ax, ay, bx, by, r):
+    """Whether a boundary square lies within r of [a, b]: ``_piece_distance(...) <= r``, in one box (the
+    segment's bounding box grown by r, one cell of slack) with an early exit; a square is measured exactly only
+    when its centre lies within r + res/sqrt(2) of the segment (else no point of it is within r)."""
+    H, W = boundary.shape
+    i0, i1 = _cell_lo(min(ay, by) - r, oy, res, H), _cell_hi(max(ay, by) + r, oy, res, H)
+    j0, j1 = _cell_lo(min(ax, bx) - r, ox, res, W), _cell_hi(max(ax, bx) + r, ox, res, W)
+    vx, vy = bx - ax, by - ay
+    L2 = vx * vx + vy * vy
+    inv = 1.0 / L2 if L2 > 0.0 else 0.0
+    half = 0.5 * res
+    reach = (r + half * math.sqrt(2.0)) * (1.0 + 1e-9) + 1e-12 * res    # conservative under rounding
+    reach2 = reach * reach
+    for i in range(i0, i1 + 1):
+        y0 = oy + i * res
+        for j in range(j0, j1 + 1):
+            if boundary[i, j]:
+                x0 = ox + j * res
+                cx, cy = x0 + half, y0 + half
+                t = min(max(((cx - ax) * vx + (cy - ay) * vy) * inv, 0.0), 1.0)
+                dx, dy = ax + t * vx - cx, ay + t * vy - cy
+                if dx * dx + dy * dy <= reach2 and _segment_box(ax, ay, bx, by, x0, x0 + res, y0, y0 + res) <= r:
+                    return True
+    return False
+
+
+@njit
 def _in_blocked(blocked, res, ox, oy, px, py):
     """The point lies on or inside a blocked square (the 3 x 3 cells round the one it falls in)."""
     H, W = blocked.shape

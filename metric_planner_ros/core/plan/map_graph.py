@@ -28,7 +28,7 @@ import numpy as np
 
 from ..compile import njit
 from .heuristic import gauge_forms
-from .map_collision import _piece_distance
+from .map_collision import _piece_distance, _piece_within
 from .route import BlockRoutes
 from .search import _pop_root, _push_or_decrease, low_bit_index
 
@@ -192,7 +192,7 @@ def _edge_bits(clear, r, mx, my, xmin, ymin, hx, hy, dj, di, res, ox, oy, bounda
                     if not ok:
                         ax, ay = xmin + b * hx, ymin + a * hy
                         bx, by = xmin + tb * hx, ymin + ta * hy
-                        ok = _piece_distance(boundary, res, ox, oy, ax, ay, bx, by, np.inf) > rr
+                        ok = not _piece_within(boundary, res, ox, oy, ax, ay, bx, by, rr)
                         for q in range(discs.shape[0]):
                             if not ok:
                                 break
