@@ -77,10 +77,10 @@ def late_join(topics: dict, timeout=TIMEOUT):
 class Harness:
     """The planner node and a probe node, spun by one MultiThreadedExecutor in a thread."""
 
-    def __init__(self, namespace: str = '', **params):
+    def __init__(self, namespace: str = '', context=None, **params):
         overrides = [Parameter(k, value=v) for k, v in params.items()]
-        self.node = MetricPlannerNode(parameter_overrides=overrides, namespace=namespace)
-        self.probe = rclpy.create_node('metric_planner_probe', namespace=namespace)   # relative names meet
+        self.node = MetricPlannerNode(parameter_overrides=overrides, namespace=namespace, context=context)
+        self.probe = rclpy.create_node('metric_planner_probe', namespace=namespace, context=context)
         self.plans: list[PathMsg] = []
         self.diags: list[DiagnosticArray] = []
         self.fields: list[MarkerArray] = []
@@ -97,7 +97,7 @@ class Harness:
         fqn = self.node.get_fully_qualified_name()         # /metric_planner, or /ns/metric_planner
         self.make_plan_client = p.create_client(GetPlan, f'{fqn}/make_plan', qos_profile=SERVICE_QOS)
         self.set_params_client = p.create_client(SetParameters, f'{fqn}/set_parameters')
-        self.executor = MultiThreadedExecutor(num_threads=4)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.probe)
         # spun as the node's executable spins it (ros/safety.spin_resilient)

@@ -213,15 +213,25 @@ def test_node_executable_refuses_a_bad_configuration(ros):
     assert bad_scene.returncode != 0 and 'cannot start' in bad_scene.stderr and 'nonexistent' in bad_scene.stderr
 
 
-def test_scene_publisher_sends_a_costmap_file_as_nav2_and_a_scene_on_it(make_harness, tmp_path, capsys):
-    from metric_planner_ros.core.world.costmap import load_costmap
-    from map_checks import grid_values_on
-    h = make_harness(world='costmap', robot_radius=0.22)
-    f = tmp_path / 'sandbox_scene.yaml'
-    f.write_text('name: sb\nbounds: [-10, 9.2, -10, 9.2]\nstart: [-2.0, -0.5]\ngoal: [1.5, 0.5]\nobstacles: []\n')
-    costmap_file = SANDBOX.with_name('tb3_sandbox_costmap.yaml')
-    r = run_to_node(SCENE + [str(f), '--costmap', str(costmap_file), '--wait-plan', '--timeout', '60'],
-                    timeout=120)
+def _fresh_harness(**params):
+    """A harness in a context (a DDS participant) of its own, made now, and a function that closes both."""
+    import rclpy
+    from ros_harness import FAST, Harness
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        h = Harness(context=ctx, **{**FAST, **params})
+    except BaseException:
+        rclpy.try_shutdown(context=ctx)
+        raise
+
+    def close():
+        h.close()
+        rclpy.try_shutdown(context=ctx)
+    return h, close
+
+
+def _check_costmap_run(h, r, costmap_file, load_costmap, grid_values_on):
     assert r.returncode == 0, r.stderr
     assert 'sent costmap' in r.stdout and 'on global_costmap/costmap' in r.stdout and 'plan with' in r.stdout
     costmap = load_costmap(costmap_file)
@@ -231,6 +241,29 @@ def test_scene_publisher_sends_a_costmap_file_as_nav2_and_a_scene_on_it(make_har
     path = conv.path_from_msg(h.plans[-1])
     np.testing.assert_allclose(path[[0, -1]], [[-2.0, -0.5], [1.5, 0.5]])
     assert grid_values_on(path, costmap).max() < 99
+
+
+def test_scene_publisher_sends_a_costmap_file_as_nav2_and_a_scene_on_it(ros, tmp_path, capsys):
+    """The node runs in a DDS participant made for this test (and a new one on a second try): in some full runs
+    the scene publisher did not discover the session's long-lived participant in two tries of a minute each (the
+    likeliest cause: localhost discovery announces only to the ports of the first few participants)."""
+    from metric_planner_ros.core.world.costmap import load_costmap
+    from map_checks import grid_values_on
+    f = tmp_path / 'sandbox_scene.yaml'
+    f.write_text('name: sb\nbounds: [-10, 9.2, -10, 9.2]\nstart: [-2.0, -0.5]\ngoal: [1.5, 0.5]\nobstacles: []\n')
+    costmap_file = SANDBOX.with_name('tb3_sandbox_costmap.yaml')
+    cmd = SCENE + [str(f), '--costmap', str(costmap_file), '--wait-plan', '--timeout', '60']
+    h, close = _fresh_harness(world='costmap', robot_radius=0.22)
+    try:
+        r = run(cmd, 120)
+        if r.returncode == 1 and 'timed out after' in r.stderr and 'to subscribe to' in r.stderr:
+            print('the scene publisher did not discover the node; a new participant:', r.stderr.strip())
+            close()
+            h, close = _fresh_harness(world='costmap', robot_radius=0.22)
+            r = run(cmd, 120)
+        _check_costmap_run(h, r, costmap_file, load_costmap, grid_values_on)
+    finally:
+        close()
     # a static map file is not a costmap file (its mode is trinary), and --map with --costmap is a usage error
     assert scene_publisher.main(['--costmap', str(SANDBOX)]) == 2 and 'mode' in capsys.readouterr().err
     assert scene_publisher.main(['--map', str(SANDBOX), '--costmap', str(costmap_file)]) == 2
