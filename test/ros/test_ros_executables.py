@@ -32,6 +32,11 @@ def run(cmd, timeout=60):
     return subprocess.run(cmd, cwd=REPO, env=env(), capture_output=True, text=True, timeout=timeout)
 
 
+def not_discovered(r) -> bool:
+    """The scene publisher gave up waiting for the node's subscriptions (exit 1, its timeout message)."""
+    return r.returncode == 1 and 'timed out after' in r.stderr and 'to subscribe to' in r.stderr
+
+
 def run_to_node(cmd, timeout=60):
     """``run`` for a scene publisher that must find the harness node, once more if it timed out finding it.
 
@@ -39,7 +44,7 @@ def run_to_node(cmd, timeout=60):
     tests), not happened for a whole minute (the publisher saw none of the node's subscriptions); a second try
     is a new DDS participant. Any other failure, or a second timeout, is returned as it is."""
     r = run(cmd, timeout)
-    if r.returncode == 1 and 'timed out after' in r.stderr and 'to subscribe to' in r.stderr:
+    if not_discovered(r):
         print('the scene publisher did not discover the node; trying once more:', r.stderr.strip())
         r = run(cmd, timeout)
     return r
@@ -256,7 +261,7 @@ def test_scene_publisher_sends_a_costmap_file_as_nav2_and_a_scene_on_it(ros, tmp
     h, close = _fresh_harness(world='costmap', robot_radius=0.22)
     try:
         r = run(cmd, 120)
-        if r.returncode == 1 and 'timed out after' in r.stderr and 'to subscribe to' in r.stderr:
+        if not_discovered(r):
             print('the scene publisher did not discover the node; a new participant:', r.stderr.strip())
             close()
             h, close = _fresh_harness(world='costmap', robot_radius=0.22)

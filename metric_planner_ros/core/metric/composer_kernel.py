@@ -352,20 +352,19 @@ class SceneTables:
         the same centre (the goal) and scale (r̂): one kernel with weight wg + wo, its keypoint-centred
         term off (so no normals are computed for it)."""
         key = np.dtype(dtype).str
-        if key not in self._by_dtype and self._parent is not None:   # ``with_goal``: only the goal's position moved
-            _, _, _, _, *rest = self._parent.arrays(dtype)
-            c = lambda a: np.ascontiguousarray(a, dtype=dtype)
-            self._by_dtype[key] = (c(self.keypoints[:, 0]), c(self.keypoints[:, 1]), dtype(self.goal[0]),
-                                   dtype(self.goal[1]), *rest)
         if key not in self._by_dtype:
             c = lambda a: np.ascontiguousarray(a, dtype=dtype)
-            wg, wo = self.wg.copy(), self.wo.copy()
-            if np.array_equal(self.cg[-1], self.co[-1]):
-                wg[-1] += wo[-1]
-                wo[-1] = 0.0
+            if self._parent is not None:          # ``with_goal``: only the goal's position moved
+                rest = self._parent.arrays(dtype)[4:]
+            else:
+                wg, wo = self.wg.copy(), self.wo.copy()
+                if np.array_equal(self.cg[-1], self.co[-1]):
+                    wg[-1] += wo[-1]
+                    wo[-1] = 0.0
+                rest = (c(wg), c(wo), c(self.hp), c(self.cg), c(self.co), c(self.blend),
+                        np.arange(self.wg.shape[1]) % 3 == 0)
             self._by_dtype[key] = (c(self.keypoints[:, 0]), c(self.keypoints[:, 1]), dtype(self.goal[0]),
-                                   dtype(self.goal[1]), c(wg), c(wo), c(self.hp), c(self.cg), c(self.co),
-                                   c(self.blend), np.arange(self.wg.shape[1]) % 3 == 0)
+                                   dtype(self.goal[1]), *rest)
         return self._by_dtype[key]
 
 
