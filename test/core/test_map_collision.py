@@ -10,7 +10,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from metric_planner_ros.core.plan.lattice import OFFSETS_16, Lattice
-from metric_planner_ros.core.plan.map_collision import graph_components, points_within, polyline_clearance
+from metric_planner_ros.core.plan.map_collision import (graph_components, points_within, polyline_clearance,
+                                                        segments_within)
 from metric_planner_ros.core.research import maps
 from metric_planner_ros.core.world.grid_geometry import GridGeometry
 from metric_planner_ros.core.world.occupancy import OccupancyMap
@@ -80,6 +81,23 @@ def test_points_within_is_each_points_clearance_at_most_zero(seed):
         np.testing.assert_array_equal(points_within(g, pts, r), want)
         assert 0 < sum(want) < len(pts) or r == 3.0
     assert not points_within(GridGeometry(np.zeros((5, 5), bool), 0.1), pts, 0.2).any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_segments_within_is_each_segments_clearance_at_most_zero(seed):
+    """The repair's per-segment test (``segments_within``) flags exactly the segments whose own clearance, as a
+    two-point path, is <= 0: segments of many lengths, ends on cell corners and inside blocked squares."""
+    rng = np.random.default_rng(seed)
+    g, res, origin, lo, hi = random_geometry(rng)
+    steps = rng.normal(0.0, 1.0, (200, 2)) * rng.choice([0.3, 2.0, 8.0], (200, 1)) * res
+    path = np.array(rng.uniform(lo, hi)) + np.cumsum(steps, axis=0)
+    path[::7] = np.array(origin) + np.round((path[::7] - np.array(origin)) / res * 2) / 2 * res   # corners, edges
+    for r in (0.0, 0.2, rng.uniform(0, 3 * res)):
+        want = [polyline_clearance(g, path[k:k + 2], r) <= 0 for k in range(len(path) - 1)]
+        np.testing.assert_array_equal(segments_within(g, path, r), want)
+        assert 0 < sum(want) < len(want)
+    assert segments_within(g, path[:1], 0.2).shape == (0,)
+    assert not segments_within(GridGeometry(np.zeros((5, 5), bool), 0.1), path, 0.2).any()
 
 
 def test_clearance_of_touching_inside_and_empty():

@@ -227,48 +227,72 @@ def test_cli_plans_on_a_map(tmp_path):
     assert bad.returncode == 2 and "not found" in bad.stderr
 
 
-def test_a_smoothed_path_that_falls_short_of_the_margin_is_smoothed_again(sandbox):
-    # python -m bench.maps, sandbox query 5: the first smoothing came 0.0017 m from a corner (margin 0.002) and the
-    # 3 % longer grid path was returned; the second, with a wider guard, is kept. 2.4919 m: the bench's
+def _recording_smooth(monkeypatch):
+    """The smoother calls of plan_map, as (the path it starts from, its guard margin, its result)."""
+    from metric_planner_ros.core.plan import map_refine
+    calls, real = [], map_refine.smooth
+
+    def smooth(*a, **k):
+        out = real(*a, **k)
+        calls.append((a[2], a[6], out))
+        return out
+    monkeypatch.setattr(map_refine, "smooth", smooth)
+    return calls
+
+
+def test_a_smoothed_path_that_falls_short_of_the_margin_is_repaired_where_it_does(sandbox, monkeypatch):
+    # python -m bench.maps, sandbox query 5: the first smoothing came 0.0017 m from a corner (margin 0.002), and
+    # the 3 % longer grid path used to be returned. The run of segments round the corner is smoothed again alone,
+    # with a wider guard; the rest of the first smoothing is kept point for point. 2.4919 m: the bench's
     # 16-neighbour map-resolution optimum between these two cell centres (scipy Dijkstra, bench.map_geometry).
-    from metric_planner_ros.core.plan import map_planner
+    from metric_planner_ros.core.plan import map_refine
     pl = MetricPlanner.load(cost_weight=0.0)
     prep = pl.prepare_map(sandbox, robot_radius=ROBOT)
-    guards = []
-    real = map_planner.smooth
-    map_planner.smooth = lambda *a, **k: guards.append(a[6]) or real(*a, **k)
-    try:
-        a, b = (np.array(sandbox.map_to_world(*divmod(c, sandbox.width)[::-1])) for c in (73927, 90069))
-        r = pl.plan_map(prep, a, b)                             # cell centres, as the bench computes them
-    finally:
-        map_planner.smooth = real
+    calls = _recording_smooth(monkeypatch)
+    a, b = (np.array(sandbox.map_to_world(*divmod(c, sandbox.width)[::-1])) for c in (73927, 90069))
+    r = pl.plan_map(prep, a, b)                                 # cell centres, as the bench computes them
     assert r.success and r.refined and r.clearance > pl.guard_margin
-    assert len(guards) == 2 and guards[1] > guards[0]          # it took the second smoothing
     assert r.length <= 1.02 * 2.4919 and dense_clearance_ok(r.path, sandbox, ROBOT)
+    (_, g0, first), repairs = calls[0], calls[1:]
+    assert map_refine.path_clearance(prep, first) <= pl.guard_margin            # the first fell short
+    assert len(repairs) >= 1 and all(g > g0 and len(p) < len(first) for p, g, _ in repairs)
+    kept = np.isin(r.path.view("f8,f8"), first.view("f8,f8")).ravel()
+    assert kept.sum() >= len(first) - 2 * (map_refine.MAP_REPAIR_REACH + 2) * len(repairs)
+    assert r.cost < r.cost_grid
 
 
-def test_the_first_retry_grows_the_guard_by_the_shortfall_only():
+def test_a_repair_grows_the_guard_by_the_shortfall_only(monkeypatch):
     # corridors s1 333x517: four queries whose first smoothing came 0.2-1.9 mm short of the 2 mm margin at a corner.
-    # The old retry (a quarter cell, 12.5 mm) kept every one 2-3 cm off the walls, 0.4-1.8 % dearer than the grid
-    # path, which was returned; grown by twice the shortfall (+ 0.5 mm) the smoothed path is kept.
-    from metric_planner_ros.core.plan import map_planner
+    # A guard grown by a quarter cell (12.5 mm) kept every one 2-3 cm off the walls, 0.4-1.8 % dearer than the grid
+    # path, which was returned; grown by twice the shortfall (+ 0.5 mm), the repaired path is kept.
+    from metric_planner_ros.core.plan import map_refine
     pl = MetricPlanner.load(cost_weight=0.0)
     m = maps.generate("corridors", 1, width=333, height=517, resolution=0.05)
     prep = pl.prepare_map(m, robot_radius=ROBOT)
-    last = pl.guard_margin + map_planner.MAP_REFINE_RETRY * m.resolution
-    real, guards = map_planner.smooth, []
-    map_planner.smooth = lambda *a, **k: guards.append(a[6]) or real(*a, **k)
-    retried = 0
-    try:
-        for a, b in (((-5.5, -6.4), (-6.15, 11.45)), ((6.45, -7.9), (4.4, -4.6)), ((-7.6, -2.9), (0.4, -3.2)),
-                     ((-2.45, 8.2), (4.4, -6.05))):
-            guards.clear()
-            r = pl.plan_map(prep, np.array(a), np.array(b))
-            assert r.success and r.clearance > pl.guard_margin and dense_clearance_ok(r.path, m, ROBOT)
-            if len(guards) > 1:
-                retried += 1
-                assert pl.guard_margin < guards[1] < last            # the nudge, not the quarter cell
-                assert r.refined and r.cost < r.cost_grid
-    finally:
-        map_planner.smooth = real
-    assert retried >= 3
+    last = pl.guard_margin + map_refine.MAP_REFINE_RETRY * m.resolution
+    calls = _recording_smooth(monkeypatch)
+    repaired = 0
+    for a, b in (((-5.5, -6.4), (-6.15, 11.45)), ((6.45, -7.9), (4.4, -4.6)), ((-7.6, -2.9), (0.4, -3.2)),
+                 ((-2.45, 8.2), (4.4, -6.05))):
+        calls.clear()
+        r = pl.plan_map(prep, np.array(a), np.array(b))
+        assert r.success and r.clearance > pl.guard_margin and dense_clearance_ok(r.path, m, ROBOT)
+        if len(calls) > 1:
+            repaired += 1
+            assert all(pl.guard_margin < g < last for _, g, _ in calls[1:])      # the nudge, not the quarter cell
+            assert r.refined and r.cost < r.cost_grid
+    assert repaired >= 3
+
+
+def test_when_a_repair_fails_the_whole_path_is_smoothed_again(sandbox, monkeypatch):
+    # the sandbox query of the repair test with the repair made to fail: the old whole-path retry, with the guard
+    # grown by twice the shortfall, still finds a refined path
+    from metric_planner_ros.core.plan import map_refine
+    pl = MetricPlanner.load(cost_weight=0.0)
+    prep = pl.prepare_map(sandbox, robot_radius=ROBOT)
+    monkeypatch.setattr(map_refine, "repair_close_runs", lambda *a, **k: None)
+    calls = _recording_smooth(monkeypatch)
+    a, b = (np.array(sandbox.map_to_world(*divmod(c, sandbox.width)[::-1])) for c in (73927, 90069))
+    r = pl.plan_map(prep, a, b)
+    assert r.success and r.refined and r.clearance > pl.guard_margin and dense_clearance_ok(r.path, sandbox, ROBOT)
+    assert len(calls) == 2 and calls[1][1] > calls[0][1] and len(calls[1][0]) == len(calls[0][0])

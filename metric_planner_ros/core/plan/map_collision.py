@@ -294,6 +294,26 @@ def polyline_clearance(grid, path, robot_radius: float) -> float:
 
 
 @njit
+def _segments_within(blocked, boundary, res, ox, oy, path, r, out):
+    for k in range(path.shape[0] - 1):
+        ax, ay, bx, by = path[k, 0], path[k, 1], path[k + 1, 0], path[k + 1, 1]
+        out[k] = _in_blocked(blocked, res, ox, oy, ax, ay) or _in_blocked(blocked, res, ox, oy, bx, by) or \
+            _piece_within(boundary, res, ox, oy, ax, ay, bx, by, r)
+
+
+def segments_within(grid, path, robot_radius: float) -> np.ndarray:
+    """(N - 1,) bool: segment k of the polyline (N, 2) comes within ``robot_radius`` of a blocked square of
+    ``grid`` or touches one, i.e. its ``polyline_clearance`` as a two-point path is <= 0; compiled."""
+    P = np.ascontiguousarray(np.asarray(path, dtype=np.float64).reshape(-1, 2))
+    out = np.zeros(max(len(P) - 1, 0), dtype=np.bool_)
+    if grid.any_blocked and len(P) > 1:
+        ox, oy = grid.origin
+        _segments_within(grid.blocked, grid.boundary, float(grid.resolution), float(ox), float(oy), P,
+                         float(robot_radius), out)
+    return out
+
+
+@njit
 def _points_within(blocked, boundary, res, ox, oy, pts, r, out):
     for k in range(pts.shape[0]):
         px, py = pts[k, 0], pts[k, 1]

@@ -36,7 +36,7 @@ import numpy as np
 from ..metric.composer_kernel import SceneTables
 from ..metric.field import TILE
 from ..world.decompose import cover_with_discs
-from ..world.geometry import inflate, polyline_clearance, polyline_length
+from ..world.geometry import inflate, polyline_length
 from ..world.grid_geometry import GridGeometry
 from ..world.occupancy import OccupancyMap
 from ..blas import single_threaded_blas
@@ -47,21 +47,17 @@ from .map_costs import conformal, map_costs, rho_at
 from .map_field import MAP_FIELD_CUTOFF, field_for, lattice_field, obstacle_field
 from .heuristic import deficits, goal_bound
 from .map_graph import EXACT, MapGraph, cell_distance2, graph_band, node_clearance, nodes_near
+from .map_refine import inside_map, path_clearance as _clearance, refine_grid_path
 from .result import PlanResult, failed
 from .route import ROUTE_EPS, ROUTE_SLACK
-from .smoother import iso_median, smooth
 
 # the search's block corridor (plan.route's shipped eps and slack), on maps without costs (with costs the search runs
 # on the whole graph: the blocks know lengths only)
 MAP_CORRIDOR = (ROUTE_EPS, ROUTE_SLACK)
-MAP_REFINE_NUDGE = 5e-4      # m: the first retry's guard margin grows by twice the shortfall plus this (_refined)
-MAP_REFINE_RETRY = 0.25      # cells: the last retry's guard margin grows by this (_refined)
-MAP_REFINE_POINTS = 2048     # the smoother's point budget on maps: about one point per graph node of the path
 # The choices below and the measurements behind them: docs/DESIGN.md, "Planning on maps".
 MAP_MAX_DISC_RADIUS = 0.5    # m: larger discs than the training scenes' radii gave one trained model saturated fields
 MAP_COVER_OVERSHOOT = 1.5    # cells a disc may reach past the blocked cells (the guard is the grid, not the discs)
 MAP_CROP_MARGIN = 1.0        # m round the free cells' bounding box: the part of the map planned on
-MAP_BEND = 1.0               # the smoother's bending weight (x 1/spacing) on a map with costs (plan.smoother)
 
 
 @dataclass
@@ -270,78 +266,11 @@ def _entry_nodes(prep: PreparedMap, start: np.ndarray, goal: np.ndarray, margins
     return None
 
 
-def _smoother_field(prep: PreparedMap, h: np.ndarray, grid_path: np.ndarray, reach: float):
-    """(lattice, H, distance, ln rho) the smoother reads: the field, the obstacles' distance (``prep.clear``) and the
-    log conformal factor on the lattice. The geodesics of c·G are those of G, but its spring and penalty weights are
-    fixed: when G along the grid path is far from 1 (median isotropic part of H beyond +-1, e.g. a saturated
-    field), the smoother gets a window round the path with that median subtracted."""
-    lat = prep.lattice
-    xmin, _, ymin, _ = lat.bounds
-    c = iso_median(h, grid_path, float(xmin), float(ymin), 0.5 * lat.hx, 0.5 * lat.hy, lat.mx, lat.my)
-    if abs(c) <= 1.0:
-        return lat, h, prep.clear, prep.lnrho
-    cj = np.clip(np.rint((grid_path[:, 0] - xmin) / lat.hx).astype(np.intp), 0, lat.nx - 1)
-    ci = np.clip(np.rint((grid_path[:, 1] - ymin) / lat.hy).astype(np.intp), 0, lat.ny - 1)
-    pad = int(math.ceil(reach / min(lat.hx, lat.hy))) + 2
-    c0, c1 = max(0, int(cj.min()) - pad), min(lat.nx - 1, int(cj.max()) + pad)
-    r0, r1 = max(0, int(ci.min()) - pad), min(lat.ny - 1, int(ci.max()) + pad)
-    win = Lattice((xmin + c0 * lat.hx, xmin + c1 * lat.hx, ymin + r0 * lat.hy, ymin + r1 * lat.hy),
-                  c1 - c0 + 1, r1 - r0 + 1, lat.offsets)
-    hw = h.reshape(lat.my, lat.mx, 3)[2 * r0:2 * r1 + 1, 2 * c0:2 * c1 + 1].reshape(-1, 3).copy()
-    hw[:, 0] -= c
-    hw[:, 2] -= c
-    cut = lambda a: None if a is None else a.reshape(lat.my, lat.mx)[2 * r0:2 * r1 + 1, 2 * c0:2 * c1 + 1].ravel()
-    return win, hw, cut(prep.clear), cut(prep.lnrho)
-
-
-def _clearance(prep: PreparedMap, path: np.ndarray) -> float:
-    """Exact clearance of a polyline: to the blocked cells (``plan.map_collision.polyline_clearance``, compiled;
-    the value of ``world.grid_geometry``) and to the extra discs, minus the robot radius."""
-    c = grid_polyline_clearance(prep.grid, path, prep.robot_radius)
-    if len(prep.extra):
-        c = min(c, polyline_clearance(path, prep.extra_inflated))
-    return c
-
-
 def _exact_cost(planner, prep: PreparedMap, tab, goal):
     """The path cost of the acceptance and the result: the exact metric with the map field's cut-off, times the
     conformal factor of the costs."""
     rho = None if prep.lnrho is None else (lambda q: rho_at(prep, q))
     return lambda p: planner.field.exact_cost(tab, prep.discs, goal, p, planner.cost_step, MAP_FIELD_CUTOFF, rho)
-
-
-def _inside(m: OccupancyMap, path: np.ndarray) -> bool:
-    xmin, xmax, ymin, ymax = m.bounds
-    return bool(np.all((path[:, 0] >= xmin) & (path[:, 0] <= xmax) & (path[:, 1] >= ymin) & (path[:, 1] <= ymax)))
-
-
-def _refined(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray, margin: float, exact):
-    """The smoother from ``path`` (endpoints fixed) on the map's field: (path, exact cost, clearance) when it stays
-    in the map and clears the obstacles by more than ``margin``, else None. The smoother keeps its points off the
-    obstacles by the lattice's bilinear distance, which can overstate the exact one by a fraction of a cell at a
-    corner: a result that falls short of ``margin`` is smoothed again from the same path with the guard margin
-    grown by twice the shortfall plus ``MAP_REFINE_NUDGE`` (the shortfall is local to the corner, so this pushes
-    the path off it by about what it lacked), and if that falls short too, by ``MAP_REFINE_RETRY`` cells (which
-    keeps the whole path a few cm off the walls: often dearer than the grid path, which is then returned)."""
-    if not (planner.refine and planner.refine_iters > 0 and len(path) > 2):
-        return None
-    points = max(planner.refine_points, min(MAP_REFINE_POINTS, len(path)))
-    s_lat, s_h, s_d, s_l = _smoother_field(prep, h, path, 2 * prep.lattice.max_edge)
-    guard = planner.guard_margin
-    last = planner.guard_margin + MAP_REFINE_RETRY * prep.map.resolution
-    for attempt in range(3 if planner.guard else 1):      # without the guard no margin is kept
-        cand = smooth(s_lat, s_h, path, np.zeros((0, 3)), planner.refine_iters, 1, guard, points,
-                      s_d if planner.guard else None, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
-        if cand is None or not _inside(prep.map, cand):
-            return None
-        c = _clearance(prep, cand)
-        if c > margin:
-            return cand, exact(cand), c
-        grown = min(guard + 2.0 * (margin - c) + MAP_REFINE_NUDGE, last) if attempt == 0 else last
-        if grown <= guard:
-            break
-        guard = grown
-    return None
 
 
 def refine_on_map(planner, prep: PreparedMap, path) -> PlanResult:
@@ -360,8 +289,8 @@ def refine_on_map(planner, prep: PreparedMap, path) -> PlanResult:
         try:
             exact = _exact_cost(planner, prep, tab, goal)
             clear_0 = _clearance(prep, path)
-            best = (path, exact(path), clear_0) if _inside(prep.map, path) and clear_0 > planner.guard_margin else None
-            got = _refined(planner, prep, h, path, planner.guard_margin, exact)
+            best = (path, exact(path), clear_0) if inside_map(prep.map, path) and clear_0 > planner.guard_margin else None
+            got = refine_grid_path(planner, prep, h, path, planner.guard_margin, exact)
             refined = got is not None and (best is None or got[1] < best[1])
             best = got if refined else best
         finally:
@@ -436,7 +365,7 @@ def _plan_on_map(planner, prep: PreparedMap, start, goal, goal_tolerance: float)
         exact = _exact_cost(planner, prep, tab, goal)
         cost_grid = exact(grid_path)
         path, cost, refined, clearance = grid_path, cost_grid, False, None
-        got = _refined(planner, prep, h, grid_path, min(margins), exact)
+        got = refine_grid_path(planner, prep, h, grid_path, min(margins), exact)
         if got is not None and got[1] < cost_grid:
             (path, cost, clearance), refined = got, True
         t3 = time.perf_counter()

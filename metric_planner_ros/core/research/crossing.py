@@ -66,7 +66,7 @@ def crossing_map_run(planner, consistent: bool, switch_margin: float = 0.05, rob
                      **scene_kw) -> dict:
     """``crossing_run`` on ``crossing_room``: each scene's moving disc on top of the map (its static discs are
     the pillars, here cells); every plan is checked exactly against the cells and the moving disc."""
-    from ..plan.map_planner import _clearance
+    from ..plan.map_refine import path_clearance as _clearance
     room = crossing_room()
     replanner = ConsistentPlanner(planner, switch_margin) if consistent else None
     side_seq, costs, failures, collisions, how = [], [], 0, 0, []
