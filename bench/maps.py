@@ -312,6 +312,7 @@ class Config:
 
 def _warm_up(planner, r):
     """Compile (or load) every kernel a map plan and the bench's checks use, on a tiny map."""
+    from metric_planner_ros.core.plan.map_collision import segments_within
     from metric_planner_ros.core.research import maps
     m = maps.generate("rooms", 0, width=40, height=32, resolution=0.05)
     prep = planner.prepare_map(m, robot_radius=r * 0.25)
@@ -319,6 +320,7 @@ def _warm_up(planner, r):
     a = np.array(m.map_to_world(free[0][1], free[0][0]))
     b = np.array(m.map_to_world(free[-1][1], free[-1][0]))
     planner.plan_map(prep, a, b)
+    segments_within(prep.grid, np.stack([a, b]), r)         # the smoother's repair (its first use would pay the load)
     DenseChecker(m.blocked, m.resolution, m.origin[:2], r).check(np.stack([a, b]))
     centre_clearance(m.blocked, m.resolution, 0.3)
     return prep.reusable

@@ -240,6 +240,15 @@ def _recording_smooth(monkeypatch):
     return calls
 
 
+def test_repair_windows_grow_each_run_of_close_segments_and_merge_overlaps():
+    from metric_planner_ros.core.plan.map_refine import _windows
+    close = np.zeros(20, bool)
+    close[[1, 9, 10, 14, 19]] = True                  # segment k joins points k and k + 1 (21 points)
+    assert _windows(close, 2) == [[0, 4], [7, 20]]    # 9-10, 14 and 19 overlap once grown; 20 is the last point
+    assert _windows(close, 0) == [[1, 2], [9, 11], [14, 15], [19, 20]]
+    assert _windows(np.zeros(5, bool), 3) == []
+
+
 def test_a_smoothed_path_that_falls_short_of_the_margin_is_repaired_where_it_does(sandbox, monkeypatch):
     # python -m bench.maps, sandbox query 5: the first smoothing came 0.0017 m from a corner (margin 0.002), and
     # the 3 % longer grid path used to be returned. The run of segments round the corner is smoothed again alone,

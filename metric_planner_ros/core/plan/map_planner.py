@@ -18,10 +18,10 @@ needs (the free cells' bounding box grown by ``MAP_CROP_MARGIN``; a SLAM map's u
 
 A query (``plan_on_map``) adds the goal keypoint's windowed term where it reaches (its support is a
 disc of ``GOAL_REACH`` median radii round the goal), recomputes G there, joins start and goal to nodes of one
-component (none: ``NO_VALID_PATH`` at once), runs A* (``plan.map_graph.astar``), smooths, restores the prepared
-arrays, and verifies the path against the blocked cells exactly (``plan.map_collision.polyline_clearance``,
-compiled, the value of ``world.grid_geometry``)
-and against the extra discs. A model whose obstacle terms see the goal is recomputed in full for every query
+component (none: ``NO_VALID_PATH`` at once), runs A* (``plan.map_graph.astar``), smooths (``plan.map_refine``),
+restores the prepared arrays, and verifies the path against the blocked cells exactly
+(``plan.map_collision.polyline_clearance``, compiled, the value of ``world.grid_geometry``) and against the extra
+discs. A model whose obstacle terms see the goal is recomputed in full for every query
 (correct, slower). ``python -m bench.maps`` measures all of it against a grid optimum and peers
 (docs/PERFORMANCE.md, "Real maps").
 """
