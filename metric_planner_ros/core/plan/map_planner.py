@@ -289,7 +289,8 @@ def refine_on_map(planner, prep: PreparedMap, path) -> PlanResult:
         try:
             exact = _exact_cost(planner, prep, tab, goal)
             clear_0 = _clearance(prep, path)
-            best = (path, exact(path), clear_0) if inside_map(prep.map, path) and clear_0 > planner.guard_margin else None
+            usable = inside_map(prep.map, path) and clear_0 > planner.guard_margin
+            best = (path, exact(path), clear_0) if usable else None
             got = refine_grid_path(planner, prep, h, path, planner.guard_margin, exact)
             refined = got is not None and (best is None or got[1] < best[1])
             best = got if refined else best

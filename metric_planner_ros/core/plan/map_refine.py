@@ -6,8 +6,8 @@ more than the margin. The smoother keeps its points off the walls by the lattice
 overstate the exact one by a fraction of a cell at a corner, and a long path's points are up to a few lattice
 spacings apart (``MAP_REFINE_POINTS``), so a smoothed path can fall a few mm short at a few corners. Such a path
 is repaired where it falls short (``repair_close_runs``): each run of close segments, with ``MAP_REPAIR_REACH``
-points either side, is smoothed again alone at the map's resolution with a guard grown by its shortfall; the rest
-of the path is kept. Only when that fails is the whole path smoothed again with a grown guard (docs/DESIGN.md,
+points either side, is smoothed again alone (a point every ``MAP_REPAIR_SPACING`` cells) with a guard grown by its
+shortfall; the rest of the path is kept. Only when that fails is the whole path smoothed again with a grown guard (docs/DESIGN.md,
 "Planning on maps").
 """
 from __future__ import annotations
@@ -81,6 +81,19 @@ def smoother_field(prep: PreparedMap, h: np.ndarray, grid_path: np.ndarray, reac
     return win, hw, cut(prep.clear), cut(prep.lnrho)
 
 
+def _smooth(planner, prep: PreparedMap, field: tuple, path: np.ndarray, guard: float, points: int):
+    """``plan.smoother.smooth`` of ``path`` on the map's smoother field (``smoother_field``), at most ``points``."""
+    s_lat, s_h, s_d, s_l = field
+    return smooth(s_lat, s_h, path, np.zeros((0, 3)), planner.refine_iters, 1, guard, points,
+                  s_d if planner.guard else None, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
+
+
+def _grown(guard: float, margin: float, clearance: float, last: float) -> float:
+    """A retry's guard margin: ``guard`` grown by twice the shortfall of ``clearance`` below ``margin`` plus
+    ``MAP_REFINE_NUDGE``, at most ``last``."""
+    return min(guard + 2.0 * (margin - clearance) + MAP_REFINE_NUDGE, last)
+
+
 def _windows(close: np.ndarray, reach: int) -> list:
     """[first, last] point indices of each run of close segments grown by ``reach`` points, merged where they
     overlap or touch."""
@@ -100,17 +113,15 @@ def repair_close_runs(planner, prep: PreparedMap, field: tuple, path: np.ndarray
     and ``MAP_REPAIR_REACH`` points either side smoothed again alone (its ends fixed): at the map's resolution,
     the guard margin grown by twice the run's shortfall plus ``MAP_REFINE_NUDGE``, then by ``MAP_REFINE_RETRY``
     cells. (path, clearance) when every run is cleared by more than ``margin``, else None."""
-    s_lat, s_h, s_d, s_l = field
     res = prep.map.resolution
     last = planner.guard_margin + MAP_REFINE_RETRY * res
     pieces, done = [], 0
     for a, b in _windows(close_segments(prep, path, margin), MAP_REPAIR_REACH):
         run = path[a:b + 1]
         n = max(len(run), int(math.ceil(polyline_length(run) / (MAP_REPAIR_SPACING * res))) + 1)
-        grown = min(planner.guard_margin + 2.0 * (margin - path_clearance(prep, run)) + MAP_REFINE_NUDGE, last)
+        grown = _grown(planner.guard_margin, margin, path_clearance(prep, run), last)
         for guard in (grown, last) if grown < last else (last,):
-            got = smooth(s_lat, s_h, resample_polyline(run, n), np.zeros((0, 3)), planner.refine_iters, 1, guard, n,
-                         s_d, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
+            got = _smooth(planner, prep, field, resample_polyline(run, n), guard, n)
             if got is not None and inside_map(prep.map, got) and path_clearance(prep, got) > margin:
                 break
         else:
@@ -133,12 +144,10 @@ def refine_grid_path(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray
         return None
     points = max(planner.refine_points, min(MAP_REFINE_POINTS, len(path)))
     field = smoother_field(prep, h, path, 2 * prep.lattice.max_edge)
-    s_lat, s_h, s_d, s_l = field
     guard = planner.guard_margin
     last = planner.guard_margin + MAP_REFINE_RETRY * prep.map.resolution
     for attempt in range(3 if planner.guard else 1):      # without the guard no margin is kept
-        cand = smooth(s_lat, s_h, path, np.zeros((0, 3)), planner.refine_iters, 1, guard, points,
-                      s_d if planner.guard else None, prep.robot_radius, s_l, 0.0 if s_l is None else MAP_BEND)
+        cand = _smooth(planner, prep, field, path, guard, points)
         if cand is None or not inside_map(prep.map, cand):
             return None
         c = path_clearance(prep, cand)
@@ -148,7 +157,7 @@ def refine_grid_path(planner, prep: PreparedMap, h: np.ndarray, path: np.ndarray
             got = repair_close_runs(planner, prep, field, cand, margin)
             if got is not None:
                 return got[0], exact(got[0]), got[1]
-        grown = min(guard + 2.0 * (margin - c) + MAP_REFINE_NUDGE, last) if attempt == 0 else last
+        grown = _grown(guard, margin, c, last) if attempt == 0 else last
         if grown <= guard:
             break
         guard = grown
