@@ -36,15 +36,19 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _reason(diags: list, start) -> tuple[str, str] | None:
-    """Reason and message of the node's diagnostics for our request (matched by start), if seen."""
-    want = conv.format_xy(start)
+def _reason(diags: list, start, goal) -> tuple[str, str] | None:
+    """Reason and message of the node's diagnostics for our failed request, if seen: the newest failed make_plan
+    with our start and goal, else with our start. Clients share the topic: another client's plan from the same
+    start, answered between our call and our answer, is not ours."""
+    want, want_goal = conv.format_xy(start), conv.format_xy(goal)
+    failed = []
     for arr in reversed(diags):
         for st in arr.status:
             values = {kv.key: kv.value for kv in st.values}
-            if values.get('source') == 'make_plan' and values.get('start') == want:
-                return values.get('reason', ''), values.get('message', '')
-    return None
+            if values.get('source') == 'make_plan' and values.get('success') == 'false' and values.get('start') == want:
+                failed.append(values)
+    ours = next((v for v in failed if v.get('goal') == want_goal), failed[0] if failed else None)
+    return None if ours is None else (ours.get('reason', ''), ours.get('message', ''))
 
 
 def main(args=None) -> int:
@@ -81,9 +85,9 @@ def _job(node, opts) -> int:
     reason = message = ''
     if not success:
         wait = time.monotonic() + 1.0
-        while _reason(diags[sent:], opts.start) is None and time.monotonic() < wait:
+        while _reason(diags[sent:], opts.start, opts.goal) is None and time.monotonic() < wait:
             rclpy.spin_once(node, timeout_sec=0.05)
-        reason, message = _reason(diags[sent:], opts.start) or ('', '')
+        reason, message = _reason(diags[sent:], opts.start, opts.goal) or ('', '')
     length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) > 1 else 0.0
     if opts.json:
         print(json.dumps({'success': success, 'reason': reason, 'message': message,

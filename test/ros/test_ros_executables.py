@@ -178,6 +178,27 @@ def test_client_success_failure_tolerance_and_json(harness):
     assert outside.returncode == 1 and 'START_OUTSIDE_MAP' in outside.stderr
 
 
+def test_the_client_takes_its_reason_from_its_own_failed_plan():
+    # concurrent clients share the node's diagnostics: a plan from the same start that succeeded, or failed for
+    # another goal, answered between our call and our answer, is not our reason (a CI run took '' from the
+    # success of a concurrent client with the same start)
+    from metric_planner_ros.core import PlanResult
+    from metric_planner_ros.ros.client import _reason
+
+    def diag(ok, goal, reason):
+        r = PlanResult(ok, ok, reason, f'{reason} message', np.zeros((2 if ok else 0, 2)), np.array([-1.0, -1.0]),
+                       np.array(goal, float))
+        return conv.plan_result_to_diagnostics(r, source='make_plan')
+    ours = diag(False, [0.05, 0.0], 'GOAL_OCCUPIED')
+    other = diag(False, [0.3, 0.0], 'NO_VALID_PATH')
+    success = diag(True, [1.0, 1.0], '')
+    assert _reason([ours, success], [-1, -1], [0.05, 0.0]) == ('GOAL_OCCUPIED', 'GOAL_OCCUPIED message')
+    assert _reason([ours, other, success], [-1, -1], [0.05, 0.0])[0] == 'GOAL_OCCUPIED'
+    assert _reason([ours, other], [-1, -1], [0.7, 0.0])[0] == 'NO_VALID_PATH'      # no goal matches: the newest
+    assert _reason([success], [-1, -1], [1.0, 1.0]) is None
+    assert _reason([ours], [-1, -0.9], [0.05, 0.0]) is None                        # another start
+
+
 def test_client_times_out_without_the_service(ros):
     r = run(CLIENT + ['--start', '0', '0', '--goal', '1', '1', '--service', '/no_such/make_plan',
                       '--timeout', '1'])
