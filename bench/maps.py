@@ -314,6 +314,7 @@ def _warm_up(planner, r):
     """Compile (or load) every kernel a map plan and the bench's checks use, on a tiny map."""
     from metric_planner_ros.core.plan.map_collision import segments_within
     from metric_planner_ros.core.research import maps
+    from metric_planner_ros.core.world.occupancy import OccupancyMap
     m = maps.generate("rooms", 0, width=40, height=32, resolution=0.05)
     prep = planner.prepare_map(m, robot_radius=r * 0.25)
     free = np.argwhere(~prep.unsafe)
@@ -323,6 +324,11 @@ def _warm_up(planner, r):
     segments_within(prep.grid, np.stack([a, b]), r)         # the smoother's repair (its first use would pay the load)
     DenseChecker(m.blocked, m.resolution, m.origin[:2], r).check(np.stack([a, b]))
     centre_clearance(m.blocked, m.resolution, 0.3)
+    # and a map with an unknown border (the planned part is a copy of a sub-block: a writeable array, another
+    # kernel signature than a whole read-only map's) and more discs than the features' brute-force sums take
+    big = maps.generate("rooms", 1, width=320, height=260, resolution=0.05)
+    planner.prepare_map(OccupancyMap(np.pad(big.occupancy, 40, constant_values=-1), big.resolution, big.origin),
+                        robot_radius=r)
     return prep.reusable
 
 
