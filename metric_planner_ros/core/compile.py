@@ -13,9 +13,9 @@ Every compiled kernel of the planner (``metric.fexp``, ``metric.composer_kernel`
 
 Both cache the machine code on disk (numba's cache: ``__pycache__`` beside the sources, or
 ``NUMBA_CACHE_DIR``): the first start after an install compiles (27 s for a disc plan, 47 s for a map
-plan on a 2-core machine, README), later starts load it. numba keys a cached kernel by its own file's time stamp only, so a kernel
-that calls one of another file (the map A* calls the search heap's) would keep running the old
-callee after that file changed (a ``git pull``); ``drop_stale_kernels`` drops every cached kernel
+plan on a 2-core machine, README), later starts load it. numba keys a cached kernel by its own file's
+time stamp only, so a kernel that calls one of another file (the map A* calls the search heap's) would
+keep running the old callee after that file changed (a ``git pull``); ``drop_stale_kernels`` drops every cached kernel
 of the package when any of its sources changed. numba is a requirement of the planner
 (``requirements.txt`` pins it); the network itself (``metric.model``, training) needs only torch.
 """

@@ -11,7 +11,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from metric_planner_ros.core import MetricPlanner
 from metric_planner_ros.core.plan.heuristic import SQRT_LAMBDA_CANDIDATES, deficits, gauge_forms, goal_bound, \
-    lattice_gauge, sqrt_lambda_mins
+    lattice_gauge, sqrt_lambda_min
 from metric_planner_ros.core.plan.lattice import OFFSETS_8, OFFSETS_16
 from metric_planner_ros.core.plan.map_field import field_for
 from metric_planner_ros.core.research import maps
@@ -46,11 +46,17 @@ def test_gauge_forms_refuses_an_asymmetric_neighbourhood():
         gauge_forms([(1, 0), (0, 1), (1, 1)], 1.0, 1.0)
 
 
-def test_sqrt_lambda_mins_are_the_eigenvalues():
+def eig_sqrt_lambda_min(gxx, gxy, gyy) -> np.ndarray:
+    """sqrt of the smaller eigenvalue of each [[gxx, gxy], [gxy, gyy]], by numpy's eigvalsh (the tests' reference)."""
+    G = np.stack([np.stack([gxx, gxy], -1), np.stack([gxy, gyy], -1)], -2)
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(G)[:, 0], 0.0))
+
+
+def test_sqrt_lambda_min_is_the_smaller_eigenvalue():
     rng = np.random.default_rng(0)
     a = rng.normal(size=(200, 2, 2))
     G = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(2)
-    s = sqrt_lambda_mins(G[:, 0, 0], G[:, 0, 1], G[:, 1, 1])
+    s = [sqrt_lambda_min(g[0, 0], g[0, 1], g[1, 1]) for g in G]
     assert np.allclose(s, np.sqrt(np.linalg.eigvalsh(G)[:, 0]))
 
 
@@ -124,7 +130,7 @@ def test_a_star_with_the_goal_bound_returns_dijkstras_cost(shipped, kind, seed, 
         f = rng.uniform(0.85, 0.99, len(k))
         for arr in prep.g:
             arr[k] *= f
-        s = sqrt_lambda_mins(*prep.g)
+        s = eig_sqrt_lambda_min(*prep.g)
         prep.lambda_min = float(np.min(s[prep.usable]) ** 2) * (1 - 1e-9)
         prep.deficits = deficits(prep.g, prep.usable)
     comp = prep.graph.components

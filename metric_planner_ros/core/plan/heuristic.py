@@ -82,12 +82,6 @@ def sqrt_lambda_min(gxx, gxy, gyy):
     return math.sqrt(max(half - math.sqrt(d * d + gxy * gxy), 0.0))
 
 
-def sqrt_lambda_mins(gxx, gxy, gyy) -> np.ndarray:
-    """sqrt of the smaller eigenvalue of each [[gxx, gxy], [gxy, gyy]] (arrays)."""
-    half, d = 0.5 * (gxx + gyy), 0.5 * (gxx - gyy)
-    return np.sqrt(np.maximum(half - np.sqrt(d * d + gxy * gxy), 0.0))
-
-
 @njit
 def _deficits(gxx, gxy, gyy, usable, cands):
     out = np.zeros(len(cands))

@@ -10,8 +10,8 @@ Nav2's inscribed-radius rule decides what the robot's centre may use, with the e
   convex set along a segment of length L is at least sqrt(d² − L²/4) with d the smaller of its values at the
   ends (the closest pair of points has its foot within L/2 of an end), so an edge whose ends' distances satisfy
   d² > r² + L²/4 is clear without a test; the others (a thin band where the values fall just above r) are tested
-  exactly (``map_collision._piece_within``). Axis edges between cell centres need no test at all: a square's distance along them is least at an
-  end.
+  exactly (``map_collision._piece_within``). Axis edges between cell centres need no test at all: a square's
+  distance along them is least at an end.
 
 Distances come from ``cell_distance2``: the squared distance from each cell centre to the nearest blocked square,
 exact within a band of K cells (a separable transform: per column the nearest blocked cell, then per row the

@@ -7,8 +7,8 @@ overstate the exact one by a fraction of a cell at a corner, and a long path's p
 spacings apart (``MAP_REFINE_POINTS``), so a smoothed path can fall a few mm short at a few corners. Such a path
 is repaired where it falls short (``repair_close_runs``): each run of close segments, with ``MAP_REPAIR_REACH``
 points either side, is smoothed again alone (a point every ``MAP_REPAIR_SPACING`` cells) with a guard grown by its
-shortfall; the rest of the path is kept. Only when that fails is the whole path smoothed again with a grown guard (docs/DESIGN.md,
-"Planning on maps").
+shortfall; the rest of the path is kept. Only when that fails is the whole path smoothed again with a grown
+guard (docs/DESIGN.md, "Planning on maps").
 """
 from __future__ import annotations
 
